@@ -59,16 +59,18 @@ def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False
     plt.close(fig)
 
 
-def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir):
+def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir, subtitle=""):
     """The robustness study's figures: grid average per algorithm, return vs sigma
     for fixed mu, and nominal training curves (all mean +- std over seeds)."""
     import os
+
+    sub = f"\n{subtitle}" if subtitle else ""
 
     algos = list(summary["algos"])
     errorbar_plot(None, [summary["algos"][a]["grid_average_mean"] for a in algos],
                   [summary["algos"][a]["grid_average_std"] for a in algos],
                   os.path.join(out_dir, "grid_average.png"), ylabel="grid-average return",
-                  title="robustness: grid average (error bars: std over seeds)", labels=algos)
+                  title=f"grid average (error bars: std over seeds){sub}", labels=algos)
     fig, axes = plt.subplots(1, len(fixed_mu), figsize=(4 * len(fixed_mu), 3.3), squeeze=False)
     for ax, mu in zip(axes[0], fixed_mu):
         i = list(mus).index(mu)
@@ -80,6 +82,8 @@ def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir):
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("mean return")
     axes[0][-1].legend()
+    if subtitle:
+        fig.suptitle(subtitle)
     fig.tight_layout()
     fig.savefig(os.path.join(out_dir, "return_vs_sigma.png"), dpi=110)
     plt.close(fig)
@@ -92,6 +96,7 @@ def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir):
         ax.fill_between(steps, m - s, m + s, alpha=0.2)
     ax.set_xlabel("env steps")
     ax.set_ylabel("training episode return (nominal)")
+    ax.set_title(subtitle)
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()

@@ -65,11 +65,13 @@ def _read_metrics(path: str, upto_chunk: int):
 
 def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
         checkpoint_every: int = 5, stop_after_chunks: int | None = None,
-        log=print, quiet: bool = False) -> dict:
+        log=print, quiet: bool = False, on_chunk=None) -> dict:
     """Train ``cfg`` into ``out_dir``; returns {"state", "metrics" (list of dicts), "out_dir"}.
 
     ``stop_after_chunks`` stops early after that many chunks in this call (as an
     interruption would; the state is checkpointed), for tests and time-boxed jobs.
+    ``on_chunk(i, state)``, if given, is called on the host after chunk i (from 0)
+    and before its checkpoint, e.g. to keep policy snapshots.
     """
     os.makedirs(out_dir, exist_ok=True)
     ckpt_dir = os.path.join(out_dir, "checkpoints")
@@ -119,6 +121,8 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
         with open(metrics_path, "a") as f:
             f.write(json.dumps(m) + "\n")
         rows.append(m)
+        if on_chunk is not None:
+            on_chunk(i, ts)
         bad = [k for k in ("critic_loss", "actor_loss", "alpha", "q_mean") if not math.isfinite(m[k])]
         if bad:
             last = checkpoint.latest_step(ckpt_dir)

@@ -1,28 +1,32 @@
 """Robustness studies as single commands (spec: experiments.md items 2, 3, 5).
 
-    python -m rsjax.study robustness --env hopper_acc --algos sac rs_sac --seeds 0 1 2 \
-        --steps N --out DIR
+    python -m rsjax.study robustness --env hopper_acc --seeds 0 1 2 --steps N --out DIR
     python -m rsjax.study inventory --algos sac rs_sac sc_sac --seeds 0 1 2 --steps N --out DIR
     python -m rsjax.study ablation-c --env halfcheetah_acc --c 0.01 0.05 0.1 0.5 1.0 1.2 \
         --seeds 0 1 --steps N --out DIR
 
-robustness: for each algorithm, its seeds train as one vmapped, sharded
-computation (``rsjax.sweep``); the actor parameters after each of the last
-``--eval-policies`` chunks are kept (the paper's "policies of the last 10
-evaluation epochs", one chunk = one epoch here); every kept policy is
-evaluated on the task's (mu, sigma) grid with ``--episodes`` episodes per
-point, vmapped over policies, grid and episodes in one jit. A seed's score at
-a grid point is the mean over its kept policies and episodes. Written to DIR:
+robustness: every (algorithm, seed) is one *piece*: a training run
+(``rsjax.run``, resumable from its checkpoints in ``--work``), then the
+deterministic policies after each of the last ``--eval-policies`` chunks (one
+chunk = one of the paper's "evaluation epochs") evaluated on the task's
+(mu, sigma) grid with ``--episodes`` episodes per cell and policy, in one jit.
+A seed's score at a cell is the mean over its kept policies and episodes. A
+finished piece writes two small files meant to be committed:
 
-    ALGO/result.json       per-seed grids, training curves, the settings
+    ALGO/seed{S}.json        per-cell scores, per-policy grids, training curves,
+                             config, wall times, commit
+    ALGO/seed{S}_actor.npz   the final actor parameters (for later evaluation)
+
+A piece whose JSON exists is not redone (``--force`` redoes it; one made with
+other settings is refused), so an interrupted study loses at most the piece it
+was on. Pieces run seed-major (every algorithm of seed 0 first). After each
+piece the aggregates are rewritten from the pieces present:
+
+    summary.json           grid averages, which pieces are done and which missing
+    grid_average.csv/.png  grid average per algorithm, error bars = std over seeds
     heatmap_ALGO.png       mean over seeds
-    grid_average.png/.csv  grid average per algorithm, error bars = std over seeds
     return_vs_sigma.png    for a few fixed mu, mean +- std over seeds
-    training_curves.png    nominal training return per algorithm (mean +- std over seeds)
-    summary.json           every number above
-
-An interrupted study resumes: an algorithm whose ALGO/result.json exists is not
-retrained (``--force`` redoes it).
+    training_curves.png    nominal training return per algorithm
 
 inventory: SAC, RS-SAC (beta 0.01) and SC-SAC trained on the 50 training
 items (seeds vmapped), each seed's final policy evaluated on the 5 held-out
@@ -103,66 +107,194 @@ def train_and_evaluate(cfg_kwargs, grid, seeds, eval_policies, episodes, mus, si
             "rows": res["rows"], "base": base, "kept_policies": keep}
 
 
-def _save_algo(path, algo, out, mus, sigmas):
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    d = {"algo": algo, "mu": list(mus), "sigma": list(sigmas), "seeds": out["seeds"],
-         "scores": out["scores"].tolist(), "kept_policies": out["kept_policies"],
-         "env_steps": np.asarray(out["curves"]["env_steps"])[:, 0].tolist(),
-         "train_return": np.asarray(out["curves"]["episode_return"]).T.tolist(),
-         "config": to_dict(out["base"])}
+ROBUSTNESS_ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
+
+
+def _git_commit():
+    import subprocess
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=os.path.dirname(os.path.abspath(__file__)), timeout=10).stdout.strip()
+    except Exception:  # noqa: BLE001
+        return ""
+
+
+def _write_json(path, obj, indent=None):
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     tmp = path + ".tmp"
     with open(tmp, "w") as f:
-        json.dump(d, f)
+        json.dump(obj, f, indent=indent, allow_nan=False)
     os.replace(tmp, path)                       # a crash never leaves a half-written result
-    return d
 
 
-def robustness(a, log=print):
-    from rsjax import plots
-    from rsjax.cli import config_kwargs
+def _same_settings(recorded: dict, now: dict):
+    """Fields both configs have whose values differ (a piece of other settings is not reused)."""
+    return [k for k in now if k in recorded and recorded[k] != now[k]]
 
+
+def _score_fn(env, nets, mus, sigmas, episodes, eval_seed):
+    @jax.jit
+    def score(stacked_actor):                                                  # (policies, ...)
+        return jax.vmap(lambda p: evaluate_grid(env, nets, p, jax.random.PRNGKey(eval_seed),
+                                                mus, sigmas, episodes))(stacked_actor)
+    return score                                                               # (policies, mu, sigma, ep)
+
+
+def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_policies: int, episodes: int,
+                     mus, sigmas, eval_seed: int = 1234, log=print):
+    """Train one (algorithm, seed), evaluate its last ``eval_policies`` policies, write the piece."""
+    from rsjax import checkpoint
+    from rsjax.run import run
+
+    run_dir = os.path.join(work_dir, f"{cfg.algo}_seed{seed}")
+    snap_dir = os.path.join(run_dir, "policies")
+    keep = min(eval_policies, cfg.num_chunks)
+    first_kept = cfg.num_chunks - keep
+    os.makedirs(snap_dir, exist_ok=True)
+
+    def on_chunk(i, ts):
+        if i >= first_kept:
+            leaves = jax.tree_util.tree_leaves(jax.device_get(ts.agent.actor))
+            np.savez(os.path.join(snap_dir, f"chunk{i + 1:05d}.npz"), *leaves)
+
+    resume = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) is not None
+    t0 = time.time()
+    res = run(cfg, run_dir, seed, resume=resume, on_chunk=on_chunk, log=log)
+    train_s = time.time() - t0
+    train = make_train(cfg)
+    treedef = jax.tree_util.tree_structure(res["state"].agent.actor)
+    snaps = []
+    for c in range(first_kept + 1, cfg.num_chunks + 1):
+        with np.load(os.path.join(snap_dir, f"chunk{c:05d}.npz")) as z:
+            snaps.append(jax.tree_util.tree_unflatten(treedef, [z[f"arr_{j}"] for j in range(len(z.files))]))
+    stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *snaps)
+    t1 = time.time()
+    per = np.asarray(_score_fn(train.env, train.nets, mus, sigmas, episodes, eval_seed)(stacked))
+    eval_s = time.time() - t1
+    log(f"[{cfg.env} {cfg.algo} seed {seed} eval] {keep} policies x {len(mus)}x{len(sigmas)} grid x "
+        f"{episodes} episodes in {eval_s:.0f}s: grid average {per.mean():.1f}")
+    rows = res["metrics"]
+    curve = {k: [r.get(k) if r.get(k) is None or np.isfinite(r[k]) else None for r in rows]
+             for k in ("env_steps", "episode_return", "critic_loss", "alpha", "q_mean")}
+    piece = {"env": cfg.env, "algo": cfg.algo, "seed": int(seed), "mu": list(mus), "sigma": list(sigmas),
+             "scores": per.mean(axis=(0, 3)).tolist(), "per_policy": per.mean(axis=3).tolist(),
+             "episode_std": per.std(axis=3).mean(axis=0).tolist(),
+             "kept_policies": keep, "kept_chunks": list(range(first_kept + 1, cfg.num_chunks + 1)),
+             "episodes": int(episodes), "eval_seed": int(eval_seed), "curve": curve,
+             "config": to_dict(cfg), "train_wall_s": round(train_s, 1), "eval_wall_s": round(eval_s, 1),
+             "commit": _git_commit(), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
+    final = jax.tree_util.tree_leaves(jax.device_get(res["state"].agent.actor))
+    os.makedirs(os.path.dirname(piece_path), exist_ok=True)
+    np.savez_compressed(piece_path.replace(".json", "_actor.npz"), *final)
+    _write_json(piece_path, piece)
+    return piece
+
+
+def robustness(*, env: str, out: str, algos=ROBUSTNESS_ALGOS, seeds=(0, 1, 2), overrides=None,
+               eval_policies: int = 4, episodes: int = 8, grid_mu=None, grid_sigma=None, fixed_mu=None,
+               work_dir=None, force: bool = False, log=print):
+    """Train and evaluate every (algorithm, seed) not yet in ``out``, then aggregate (see module doc).
+
+    ``overrides``: config fields shared by every algorithm (e.g. ``total_steps``);
+    ``beta``/``K`` apply to rs_sac only. Returns the summary dict.
+    """
     import envs_mjx
-    env = envs_mjx.make(a.env)
-    mus = list(a.grid_mu or env.eval_mu)
-    sigmas = list(a.grid_sigma or env.eval_sigma)
-    os.makedirs(a.out, exist_ok=True)
-    results = {}
-    for algo in a.algos:
-        path = os.path.join(a.out, algo, "result.json")
-        if os.path.exists(path) and not a.force:
-            log(f"[study] {algo}: found {path}, not retrained")
-            with open(path) as f:
-                results[algo] = json.load(f)
-            continue
-        a.algo = algo
-        kw = config_kwargs(a)
+
+    task = envs_mjx.make(env)
+    mus = [float(m) for m in (grid_mu or task.eval_mu)]
+    sigmas = [float(s) for s in (grid_sigma or task.eval_sigma)]
+    work_dir = work_dir or os.path.join(out, "_runs")
+    overrides = dict(overrides or {})
+    cfgs = {}
+    for algo in algos:
+        kw = dict(overrides, env=env, algo=algo)
         if algo != "rs_sac":
-            for k in ("beta", "K"):
-                kw.pop(k, None)
-        out = train_and_evaluate(kw, {}, a.seeds, a.eval_policies, a.episodes, mus, sigmas, log)
-        results[algo] = _save_algo(path, algo, out, mus, sigmas)
-    summary = {"env": a.env, "mu": mus, "sigma": sigmas, "algos": {}}
+            kw.pop("beta", None)
+            kw.pop("K", None)
+        cfgs[algo] = make_config(**kw)
+    todo = [(s, a) for s in seeds for a in algos]
+    say = _progress(f"{env} study", log)
+    for n, (seed, algo) in enumerate(todo):
+        path = os.path.join(out, algo, f"seed{seed}.json")
+        if os.path.exists(path) and not force:
+            with open(path) as f:
+                rec = json.load(f)
+            diff = _same_settings(rec["config"], to_dict(cfgs[algo]))
+            diff += [k for k, v in (("mu", mus), ("sigma", sigmas), ("episodes", episodes),
+                                    ("kept_policies", min(eval_policies, cfgs[algo].num_chunks)))
+                     if rec.get(k) != v]
+            if diff:
+                raise ValueError(f"{path} was made with other settings ({', '.join(diff)}); "
+                                 "pass --force to redo it or use another --out")
+            log(f"[study] {algo} seed {seed}: found {path}, not retrained")
+            continue
+        log(f"[study] piece {n + 1}/{len(todo)}: {env} {algo} seed {seed}")
+        robustness_piece(cfgs[algo], seed, path, work_dir, eval_policies=eval_policies, episodes=episodes,
+                         mus=mus, sigmas=sigmas, log=log)
+        say(n + 1, len(todo))
+        summarise_robustness(out, env, algos, seeds, fixed_mu, log=lambda *_: None)
+    return summarise_robustness(out, env, algos, seeds, fixed_mu, log=log)
+
+
+def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=print):
+    """Aggregate the pieces present in ``out`` into summary.json, grid_average.csv and the figures."""
+    from rsjax import plots
+
+    results, missing = {}, []
+    for algo in algos:
+        pieces = []
+        for seed in seeds:
+            path = os.path.join(out, algo, f"seed{seed}.json")
+            if os.path.exists(path):
+                with open(path) as f:
+                    pieces.append(json.load(f))
+            else:
+                missing.append(f"{algo} seed {seed}")
+        if pieces:
+            results[algo] = {"seeds": [p["seed"] for p in pieces],
+                             "scores": [p["scores"] for p in pieces],
+                             "env_steps": pieces[0]["curve"]["env_steps"],
+                             "train_return": [[np.nan if v is None else v for v in p["curve"]["episode_return"]]
+                                              for p in pieces],
+                             "train_wall_s": [p["train_wall_s"] for p in pieces],
+                             "piece": pieces[0]}
+    if not results:
+        return {"env": env, "algos": {}, "missing": missing}
+    first = next(iter(results.values()))["piece"]
+    mus, sigmas = first["mu"], first["sigma"]
+    cfg = first["config"]
+    budget = (f"{cfg['total_steps'] // 1000}k steps, {first['kept_policies']} policies x "
+              f"{first['episodes']} episodes per cell")
+    summary = {"env": env, "mu": mus, "sigma": sigmas, "budget": budget,
+               "total_steps": cfg["total_steps"], "kept_policies": first["kept_policies"],
+               "episodes": first["episodes"], "done": [f"{a} seed {s}" for a in results for s in results[a]["seeds"]],
+               "missing": missing, "algos": {}}
     for algo, d in results.items():
         sc = np.asarray(d["scores"])                                              # (seeds, mu, sigma)
         avg = sc.mean(axis=(1, 2))
-        summary["algos"][algo] = {"grid_average_mean": float(avg.mean()), "grid_average_std": float(avg.std()),
-                                  "grid_average_per_seed": avg.tolist(), "mean_grid": sc.mean(0).tolist()}
-        plots.heatmap(sc.mean(0), mus, sigmas, os.path.join(a.out, f"heatmap_{algo}.png"),
-                      title=f"{a.env} {algo}: mean return over {len(d['seeds'])} seeds")
-    with open(os.path.join(a.out, "grid_average.csv"), "w", newline="") as f:
+        summary["algos"][algo] = {"seeds": d["seeds"], "grid_average_mean": float(avg.mean()),
+                                  "grid_average_std": float(avg.std()),
+                                  "grid_average_per_seed": avg.tolist(), "mean_grid": sc.mean(0).tolist(),
+                                  "train_wall_s": d["train_wall_s"]}
+        plots.heatmap(sc.mean(0), mus, sigmas, os.path.join(out, f"heatmap_{algo}.png"),
+                      title=f"{env} {algo}: mean return, {len(d['seeds'])} seeds ({budget})")
+    with open(os.path.join(out, "grid_average.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["algo", "grid_average_mean", "grid_average_std", "seeds"])
+        w.writerow(["algo", "grid_average_mean", "grid_average_std", "seeds", "per_seed"])
         for algo, s in summary["algos"].items():
             w.writerow([algo, f"{s['grid_average_mean']:.3f}", f"{s['grid_average_std']:.3f}",
-                        len(s["grid_average_per_seed"])])
-    with open(os.path.join(a.out, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=1)
-    fixed_mu = [m for m in (a.fixed_mu or [-0.4, -0.2, 0.0]) if m in mus] or mus[:1]
-    plots.study_figures(results, summary, mus, sigmas, fixed_mu, a.out)
+                        len(s["seeds"]), " ".join(f"{v:.2f}" for v in s["grid_average_per_seed"])])
+    _write_json(os.path.join(out, "summary.json"), summary, indent=1)
+    if fixed_mu is None:
+        fixed_mu = sorted({mus[0], min(mus, key=lambda m: abs(m - cfg["mu"])), mus[-1]})
+    fixed_mu = [m for m in fixed_mu if m in mus] or mus[:1]
+    plots.study_figures(results, summary, mus, sigmas, fixed_mu, out, subtitle=f"{env}, {budget}")
     for algo, s in summary["algos"].items():
         log(f"[study] {algo}: grid average {s['grid_average_mean']:.1f} +- {s['grid_average_std']:.1f} "
-            f"(std over {len(s['grid_average_per_seed'])} seeds)")
-    log(f"[study] wrote {a.out}")
+            f"(std over {len(s['seeds'])} seeds)")
+    if missing:
+        log(f"[study] missing: {', '.join(missing)}")
+    log(f"[study] wrote {out}")
     return summary
 
 
@@ -294,10 +426,12 @@ def main(argv=None):
         add_config_flags(q, sweepable=("c",) if name == "ablation-c" else ())
         q.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
         q.add_argument("--out", required=True, help="study folder")
-        q.add_argument("--eval-policies", type=int, default=3,
-                       help="policies of the last N chunks to evaluate per seed (default 3; the paper: 10)")
-        q.add_argument("--episodes", type=int, default=4, help="episodes per grid point and policy "
-                       "(default 4; the paper: 8)")
+        q.add_argument("--eval-policies", type=int, default=4 if name == "robustness" else 3,
+                       help="policies of the last N chunks to evaluate per seed (default "
+                            f"{4 if name == 'robustness' else 3}; the paper: 10)")
+        q.add_argument("--episodes", type=int, default=8 if name == "robustness" else 4,
+                       help="episodes per grid point and policy (default "
+                            f"{8 if name == 'robustness' else 4}; the paper: 8)")
         q.add_argument("--grid-mu", type=float, nargs="+", default=None, help="grid mu values (default: the task's)")
         q.add_argument("--grid-sigma", type=float, nargs="+", default=None,
                        help="grid sigma values (default: the task's)")
@@ -305,17 +439,29 @@ def main(argv=None):
             q.add_argument("--algos", nargs="+", default=["sac", "rs_sac", "sc_sac"],
                            help="algorithms (default sac rs_sac sc_sac; rs_sac uses beta 0.01 unless --beta)")
         if name == "robustness":
-            q.add_argument("--algos", nargs="+", default=["sac", "rs_sac"], help="algorithms (default sac rs_sac)")
+            q.add_argument("--algos", nargs="+", default=list(ROBUSTNESS_ALGOS),
+                           help=f"algorithms (default {' '.join(ROBUSTNESS_ALGOS)}: the paper's five)")
             q.add_argument("--fixed-mu", type=float, nargs="+", default=None,
-                           help="mu values of the return-vs-sigma figure (default -0.4 -0.2 0)")
-            q.add_argument("--force", action="store_true", help="retrain algorithms that already have results")
+                           help="mu values of the return-vs-sigma figure (default: the grid's lowest, the "
+                                "training mu and the grid's highest)")
+            q.add_argument("--work", default=None, help="folder for the resumable run folders "
+                           "(default OUT/_runs; not meant to be committed)")
+            q.add_argument("--force", action="store_true", help="redo pieces that already have results")
     a = p.parse_args(argv)
     from rsjax.utils import enable_compilation_cache
     enable_compilation_cache()
     try:
         if a.eval_policies < 1 or a.episodes < 1:
             raise ValueError("--eval-policies and --episodes must be >= 1")
-        return {"robustness": robustness, "ablation-c": ablation_c, "inventory": inventory}[a.study](a)
+        if a.study == "robustness":
+            from rsjax.cli import config_kwargs
+            overrides = config_kwargs(a)
+            for k in ("env", "algo"):
+                overrides.pop(k)
+            return robustness(env=a.env, out=a.out, algos=a.algos, seeds=a.seeds, overrides=overrides,
+                              eval_policies=a.eval_policies, episodes=a.episodes, grid_mu=a.grid_mu,
+                              grid_sigma=a.grid_sigma, fixed_mu=a.fixed_mu, work_dir=a.work, force=a.force)
+        return {"ablation-c": ablation_c, "inventory": inventory}[a.study](a)
     except ValueError as e:
         sys.exit(f"error: {e}")
 

@@ -3,6 +3,7 @@ import json
 import os
 
 import numpy as np
+import pytest
 
 from rsjax import study
 
@@ -11,22 +12,54 @@ TINY = ["--env", "point_acc", "--seeds", "0", "1", "--steps", "1500", "--learnin
         "--episodes", "2", "--eval-policies", "2", "--grid-mu", "-0.2", "0.0", "--grid-sigma", "0.2", "1.0"]
 
 
-def test_robustness_study_writes_everything_and_resumes(tmp_path, capsys):
+def test_robustness_study_writes_pieces_and_resumes(tmp_path, capsys):
     out = str(tmp_path / "study")
     study.main(["robustness", *TINY, "--algos", "sac", "rs_sac", "--out", out, "--fixed-mu", "0.0"])
     for f in ("summary.json", "grid_average.csv", "grid_average.png", "heatmap_sac.png", "heatmap_rs_sac.png",
-              "return_vs_sigma.png", "training_curves.png", "sac/result.json", "rs_sac/result.json"):
+              "return_vs_sigma.png", "training_curves.png", "sac/seed0.json", "rs_sac/seed1.json",
+              "rs_sac/seed1_actor.npz"):
         assert os.path.exists(os.path.join(out, f)), f
     s = json.load(open(os.path.join(out, "summary.json")))
-    r = json.load(open(os.path.join(out, "rs_sac", "result.json")))
-    sc = np.asarray(r["scores"])
+    assert s["missing"] == [] and len(s["done"]) == 4
+    pieces = [json.load(open(os.path.join(out, "rs_sac", f"seed{i}.json"))) for i in (0, 1)]
+    sc = np.asarray([p["scores"] for p in pieces])
     assert sc.shape == (2, 2, 2) and np.all(np.isfinite(sc))
+    # a piece's score is the mean of its kept policies' grids
+    np.testing.assert_allclose(np.asarray(pieces[0]["per_policy"]).mean(0), sc[0], rtol=1e-5)
+    assert pieces[0]["kept_chunks"] == [3, 4]
     np.testing.assert_allclose(s["algos"]["rs_sac"]["grid_average_mean"], sc.mean(), rtol=1e-6)
-    assert r["config"]["beta"] == 0.3 and json.load(open(os.path.join(out, "sac", "result.json")))["config"]["beta"] == 0.0
+    assert pieces[0]["config"]["beta"] == 0.3
+    assert json.load(open(os.path.join(out, "sac", "seed0.json")))["config"]["beta"] == 0.0
     capsys.readouterr()
     study.main(["robustness", *TINY, "--algos", "sac", "rs_sac", "--out", out])
     log = capsys.readouterr().out
-    assert "sac: found" in log and "rs_sac: found" in log and "train]" not in log
+    assert "sac seed 0: found" in log and "rs_sac seed 1: found" in log and "eval]" not in log
+
+
+def test_robustness_study_refuses_pieces_of_other_settings(tmp_path):
+    out = str(tmp_path / "study")
+    args = ["robustness", *TINY, "--seeds", "0", "--algos", "sac", "--out", out]
+    study.main(args)
+    with pytest.raises(SystemExit, match="other settings.*total_steps"):
+        study.main(args[:args.index("--steps") + 1] + ["1750"] + args[args.index("--steps") + 2:])
+
+
+def test_robustness_study_resumes_a_piece_from_its_run_folder(tmp_path, capsys):
+    """An interrupted piece continues from its checkpoint: the piece equals an uninterrupted one."""
+    from rsjax.config import make_config
+    from rsjax.run import run
+
+    kw = dict(env="point_acc", algo="sac", total_steps=1500, learning_starts=500, chunk_steps=250,
+              hidden=(16, 16), batch_size=32)
+    work = tmp_path / "work"
+    run(make_config(**kw), str(work / "sac_seed0"), 0, stop_after_chunks=2, quiet=True)
+    common = dict(env="point_acc", algos=("sac",), seeds=(0,), eval_policies=2, episodes=2,
+                  grid_mu=[0.0], grid_sigma=[0.2, 1.0],
+                  overrides={k: v for k, v in kw.items() if k not in ("env", "algo")})
+    resumed = study.robustness(out=str(tmp_path / "a"), work_dir=str(work), **common)
+    fresh = study.robustness(out=str(tmp_path / "b"), work_dir=str(tmp_path / "w2"), **common)
+    assert "resumed" in capsys.readouterr().out
+    assert resumed["algos"]["sac"]["mean_grid"] == fresh["algos"]["sac"]["mean_grid"]
 
 
 def test_ablation_c_is_one_sweep(tmp_path, capsys):
