@@ -9,12 +9,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-SWEEPABLE = ("beta", "c", "tau", "gamma", "actor-lr", "critic-lr", "alpha-lr", "polyak",
-             "init-alpha", "mu", "sigma", "pr-prob", "sc-epsilon")
 
 
 def main(argv=None):
-    from rsjax.cli import SCALAR_FLAGS, add_config_flags, config_kwargs
+    from rsjax.cli import SWEEPABLE, add_config_flags, config_kwargs, field_of
 
     p = argparse.ArgumentParser(description="Sweep tunable settings and seeds as one vmapped computation.")
     add_config_flags(p, sweepable=SWEEPABLE)
@@ -32,7 +30,7 @@ def main(argv=None):
         for flag in SWEEPABLE:
             vals = getattr(a, flag.replace("-", "_"))
             if vals is not None:
-                grid[SCALAR_FLAGS[flag][0]] = vals
+                grid[field_of(flag)] = vals
         kw = config_kwargs(a, skip=SWEEPABLE)
         # validate the base with the first value of each swept field
         base = make_config(**kw, **{k: v[0] for k, v in grid.items()})

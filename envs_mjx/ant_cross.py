@@ -35,22 +35,14 @@ terminates only with ``terminate_when_unhealthy=True``. The 500-step limit is
 a truncation. Initial state: brax's standard Ant reset (init pose + U(-0.1,
 0.1) on q, 0.1 N(0, 1) on qd) and y_0 = 0.
 
-Observation (30 entries): brax's 27 (q without x, y; then qd), x, y, y_t. The
-context is entry 29, y_t, bounds [-0.4, 0.4]. Training mu = 0, sigma = 0.3;
-evaluation grid mu in [-0.3, 0.3], sigma in [0.2, 0.7] (steps of 0.1);
-DR-SAC range mu ~ U[-0.2, 0.2], sigma ~ U[0.3, 0.6].
+Observation (30 entries): brax's 27 (q without x, y; then qd), x, y, y_t; the
+context is the last entry, y_t. Its bounds, the nominal (mu, sigma), the
+evaluation grid and the DR-SAC range: ``specs.ANT_CROSS``.
 
-MJX solver settings: Newton, 4 iterations, 4 line-search iterations, with
-brax's MJX choices otherwise kept (Euler damping disabled, pyramidal cones,
-condim 3, timestep 0.01 s x 5 frames: dt = 0.05 s); the only contacts are the
-floor against the 4 foot spheres (contype 1; the obstacle is not a geom).
-Measured with ``python bench/envs.py --part solver`` (docs/benchmarks.md):
-against a converged native MuJoCo solve, the one-step joint-velocity error is
-5.5e-5 (relative RMS) both with 4/4 and with the XML's 4/50, but 4/50 is ~3x
-slower under vmap (MJX's line search is a fixed-length scan whose every step is
-computed once batched); brax's own MJX Ant setting, 1/4, is another ~1.3x
-faster but leaves a 12% error, so it is not the default.
-``solver_iterations`` and ``ls_iterations`` change it.
+MJX solver: Newton, ``solver_iterations`` / ``ls_iterations`` (default
+``SOLVER`` = 4 / 4), brax's MJX choices otherwise; the only contacts are the
+floor against the 4 foot spheres. The setting and its measurements, and the
+other tasks: docs/envs_tasks.md.
 """
 from __future__ import annotations
 
@@ -59,12 +51,13 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs_mjx.base import ContextParams, Env, EnvState, StepOut
-from envs_mjx.brax_utils import obs_size, set_solver
-from envs_mjx.hopper_acc import _brax_env
+from envs_mjx.brax_utils import make_brax_env, obs_size, set_solver
+from envs_mjx.specs import ANT_CROSS
 
+SOLVER = (4, 4)       # Newton iterations / line-search iterations (the XML: 4 / 50; brax's MJX Ant: 1 / 4)
 OBSTACLE_X = 2.0
 OBSTACLE_RADIUS = 0.5
-Y_LOW, Y_HIGH = -0.4, 0.4
+(Y_LOW,), (Y_HIGH,) = ANT_CROSS.context.low, ANT_CROSS.context.high      # -0.4, 0.4
 GOAL = (4.0, 0.0)
 AGENT_RADIUS = 0.95
 CONTACT_REWARD = -10.0
@@ -114,26 +107,20 @@ def _strong(bstate):
                           metrics={k: f32(v) for k, v in bstate.metrics.items()})
 
 
-class AntCrossEnv(Env):
+class AntCrossEnv(Env, task_spec=ANT_CROSS):     # context bounds, eval grid, DR-SAC range: specs.ANT_CROSS
     name = "ant_cross"
-    context_low = (Y_LOW,)
-    context_high = (Y_HIGH,)
-    eval_mu = (-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3)
-    eval_sigma = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
-    dr_low = (-0.2, 0.3)
-    dr_high = (0.2, 0.6)
 
-    def __init__(self, max_steps: int = 500, mu: float = 0.0, sigma: float = 0.3,
+    def __init__(self, max_steps: int = 500, mu: float = ANT_CROSS.mu, sigma: float = ANT_CROSS.sigma,
                  agent_radius: float = AGENT_RADIUS, terminate_when_unhealthy: bool = False,
-                 solver_iterations: int = 4, ls_iterations: int = 4, **brax_kwargs):
-        self.ant = set_solver(_brax_env("ant", **brax_kwargs), solver_iterations, ls_iterations)
+                 solver_iterations: int = SOLVER[0], ls_iterations: int = SOLVER[1], **brax_kwargs):
+        self.ant = set_solver(make_brax_env("ant", **brax_kwargs), solver_iterations, ls_iterations)
         self.max_steps = int(max_steps)
         self.agent_radius = float(agent_radius)
         self.terminate_when_unhealthy = bool(terminate_when_unhealthy)
         self.ant_obs_size = obs_size(self.ant)
         self.obs_size = self.ant_obs_size + 3
         self.pos_idx = (self.ant_obs_size, self.ant_obs_size + 1)
-        self.context_idx = (self.obs_size - 1,)
+        self.context_idx = ANT_CROSS.context.resolve(self.obs_size)
         self.action_size = int(self.ant.action_size)
         self.dt = float(self.ant.dt)
         self.default_params = ContextParams(mu=jnp.float32(mu), sigma=jnp.float32(sigma))

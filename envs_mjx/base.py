@@ -65,6 +65,10 @@ class Env:
       default_params: the nominal (training) context-process parameters.
       eval_mu, eval_sigma: the spec's evaluation grid axes.
       dr_low, dr_high: DR-SAC training range for (mu, sigma).
+
+    A subclass declared ``class MyEnv(Env, task_spec=SPEC)`` takes ``context_low``,
+    ``context_high``, ``eval_mu``, ``eval_sigma``, ``dr_low`` and ``dr_high`` from
+    ``SPEC`` (a ``specs.TaskSpec``; kept as ``task_spec``), so they are written once.
     """
 
     name: str
@@ -77,6 +81,16 @@ class Env:
     default_params: ContextParams
     eval_mu: Sequence[float]
     eval_sigma: Sequence[float]
+    dr_low: Sequence[float]
+    dr_high: Sequence[float]
+
+    def __init_subclass__(cls, task_spec=None, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if task_spec is not None:
+            cls.task_spec = task_spec
+            cls.context_low, cls.context_high = task_spec.context.low, task_spec.context.high
+            cls.eval_mu, cls.eval_sigma = task_spec.eval_mu, task_spec.eval_sigma
+            cls.dr_low, cls.dr_high = task_spec.dr_low, task_spec.dr_high
 
     def reset(self, key: jax.Array, params: Any) -> EnvState:  # pragma: no cover
         raise NotImplementedError
@@ -105,7 +119,7 @@ def step_autoreset(env: Env, state: EnvState, action: jax.Array, reset_params_fn
     observation where the episode ended. The reset keeps the state's context
     parameters, unless ``reset_params_fn(key, params) -> params`` is given: then
     the new episode gets freshly drawn parameters (DR-SAC's per-episode
-    randomisation; ``rsjax.dr``).
+    randomisation; ``rsjax.algos.dr_sac``).
     """
     nstate, out = env.step(state, action)
     done = jnp.maximum(out.terminated, out.truncated) > 0

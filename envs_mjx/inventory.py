@@ -62,8 +62,9 @@ from flax import struct
 
 from envs_mjx.base import Env, EnvState, StepOut
 from envs_mjx.inventory_data import DEFAULT_CAP, load_demand
+from envs_mjx.specs import INVENTORY
 
-HISTORY = 3          # demands in the observation (the context)
+HISTORY = len(INVENTORY.context.idx)          # demands in the observation (the context): 3
 
 
 @struct.dataclass
@@ -127,17 +128,11 @@ def base_stock_action(obs, level, lead_time: int, max_order: float):
     return (2.0 * order / max_order - 1.0)[..., None]
 
 
-class InventoryEnv(Env):
+class InventoryEnv(Env, task_spec=INVENTORY):     # context bounds, eval grid, DR-SAC range: specs.INVENTORY
     """The inventory task on the rsjax env contract (see the module docstring)."""
 
     name = "inventory"
     action_size = 1
-    # evaluation grid (mu: demand level 0.5x to 1.5x; sigma: day-level noise) and DR-SAC range:
-    # envs.md gives none for this task; these are ours.
-    eval_mu = (-0.5, -0.25, 0.0, 0.25, 0.5)
-    eval_sigma = (0.0, 0.25, 0.5, 1.0)
-    dr_low = (-0.25, 0.0)
-    dr_high = (0.25, 0.5)
 
     def __init__(self, *, price: float = 60.0, holding: float = 1.0, unit_cost: float = 0.1,
                  fixed_cost: float = 3.0, backlog: float = 1.0, lead_time: int = 7,
@@ -158,11 +153,10 @@ class InventoryEnv(Env):
         self.max_steps, self.max_order, self.cap = int(max_steps), float(max_order), float(cap)
         self.obs_size = self.lead_time + 1 + HISTORY
         self.stock_idx = self.lead_time
-        self.context_idx = tuple(range(self.lead_time + 1, self.obs_size))
-        self.context_low = (0.0,) * HISTORY
-        self.context_high = (self.cap,) * HISTORY
+        self.context_idx = INVENTORY.context.resolve(self.obs_size)    # the last HISTORY entries
+        self.context_high = (self.cap,) * HISTORY           # specs.INVENTORY's is that of the default cap
         self._train = jnp.asarray(self.data.train)          # (50, T): the training simulator's items
-        self.default_params = self.make_params(0.0, 0.0)
+        self.default_params = self.make_params(INVENTORY.mu, INVENTORY.sigma)
 
     # ------------------------------------------------------------------ params
     def make_params(self, mu, sigma) -> InventoryParams:

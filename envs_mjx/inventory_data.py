@@ -2,10 +2,10 @@
 
 The package ships the derived daily table of the UCI "Online Retail" data
 (Chen, Sain and Guo 2012; the CRAN ``onlineretail`` 0.1.2 copy, CC0) as package
-data, so an installed rsjax needs no download:
+data of ``envs_mjx``, next to this module, so an installed rsjax needs no download:
 
-    rsjax/data/online_retail_top55_daily.csv   305 trading days x 55 StockCodes (raw units sold per day)
-    rsjax/data/online_retail_top55_items.csv   one row per StockCode, with its train/test split
+    envs_mjx/data/online_retail_top55_daily.csv   305 trading days x 55 StockCodes (raw units sold per day)
+    envs_mjx/data/online_retail_top55_items.csv   one row per StockCode, with its train/test split
 
 Both are byte copies of ``shared/data/online-retail/onlineretail_top55_*.csv``
 (built there by ``build_daily.py``; a test checks the copy when the shared
@@ -50,12 +50,8 @@ class DemandDataError(ValueError):
 
 
 def package_data_dir() -> str:
-    """The folder of the CSVs shipped inside the installed ``rsjax`` package."""
-    try:
-        from importlib.resources import files
-        return str(files("rsjax") / "data")
-    except Exception:  # noqa: BLE001  (namespace oddities: fall back to the source tree)
-        return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "rsjax", "data")
+    """The folder of the CSVs shipped inside the installed ``envs_mjx`` package (``envs_mjx/data``)."""
+    return os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,7 +97,7 @@ class DemandData:
 def _read_csv(path: str):
     if not os.path.isfile(path):
         raise FileNotFoundError(
-            f"inventory demand data file not found: {path} (the rsjax package ships it in rsjax/data/; "
+            f"inventory demand data file not found: {path} (the envs_mjx package ships it in envs_mjx/data/; "
             f"reinstall rsjax, or pass data_dir= a folder holding {DAILY_FILE} and {ITEMS_FILE})")
     with open(path, newline="", encoding="utf-8") as f:
         rows = [r for r in csv.reader(f) if r]
@@ -174,7 +170,7 @@ def _read_split(path: str, codes):
 def load_demand(data_dir: Optional[str] = None, cap: float = DEFAULT_CAP) -> DemandData:
     """Read, check, normalise and cap the demand table (see the module docstring).
 
-    ``data_dir`` defaults to the package's own ``rsjax/data``.
+    ``data_dir`` defaults to the package's own ``envs_mjx/data``.
     """
     if not cap > 0:
         raise ValueError(f"cap must be > 0, got {cap!r}")

@@ -29,6 +29,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs_mjx.base import ContextParams, Env, EnvState, StepOut
+from envs_mjx.specs import LEAD_CAR
 
 CRASH_REWARD = -10.0
 FOLLOW_WEIGHT = 0.3
@@ -71,22 +72,15 @@ class Task:
     dt: float
 
 
-class LeadCarEnv(Env):
-    context_low = (0.0,)
-    context_high = (float("inf"),)
-    eval_mu = (-0.4, -0.3, -0.2, -0.1, 0.0, 0.1)
-    eval_sigma = (0.1, 0.5, 1.0, 1.5, 2.0)
-    dr_low = (-0.2, 0.2)     # (mu, sigma) lower ends of the DR-SAC range
-    dr_high = (0.0, 0.6)
-
+class LeadCarEnv(Env, task_spec=LEAD_CAR):       # context bounds, eval grid, DR-SAC range: specs.LEAD_CAR
     def __init__(self, name: str, task: Task, max_steps: int = 500,
-                 mu: float = 0.0, sigma: float = 0.2):
+                 mu: float = LEAD_CAR.mu, sigma: float = LEAD_CAR.sigma):
         self.name = name
         self.task = task
         self.max_steps = max_steps
         self.obs_size = task.obs_size + 2
         self.action_size = task.action_size
-        self.context_idx = (self.obs_size - 1,)
+        self.context_idx = LEAD_CAR.context.resolve(self.obs_size)
         self.dt = task.dt
         self.default_params = ContextParams(mu=jnp.float32(mu), sigma=jnp.float32(sigma))
 

@@ -1,95 +1,91 @@
-"""Shared argparse pieces of train.py and sweep.py: every Config field as a flag.
-
-Defaults shown by ``--help`` are the Config defaults: the paper's values
-(spec rs-mdp.md section 5) and the small CPU budget described in the README.
-"""
+"""Shared argparse pieces of train.py, sweep.py and the studies: every Config field as a flag,
+generated from its declaration in ``rsjax.config`` (help, default, type)."""
 from __future__ import annotations
 
 import argparse
 
 import envs_mjx
-from rsjax.config import ALGOS, PAPER_BUDGET, TARGET_DTYPES, Config
+from rsjax import algos
+from rsjax.config import FIELDS, PAPER_BUDGET, STATIC_FIELDS, TARGET_DTYPES, TUNABLE_FIELDS, Config
 
 _D = Config()
+_SPECIAL = ("env", "algo", "hidden", "sc_target", "target_dtype")   # flags of their own shape
 
-# flag name -> (config field, type, help)
-SCALAR_FLAGS = {
-    "beta": ("beta", float, "weight of the robust softmin term, in [0, 1) (E7)"),
-    "c": ("c", float, "noise clip: perturbed contexts z' + U(-c, c) (E6)"),
-    "tau": ("tau", float, "softmin temperature, > 0 (E5)"),
-    "gamma": ("gamma", float, "discount"),
-    "actor-lr": ("actor_lr", float, "actor learning rate"),
-    "critic-lr": ("critic_lr", float, "critic learning rate"),
-    "alpha-lr": ("alpha_lr", float, "temperature learning rate"),
-    "polyak": ("polyak", float, "Polyak coefficient of the target critics"),
-    "init-alpha": ("init_alpha", float, "initial entropy temperature"),
-    "mu": ("mu", float, "training context process: mean of the lead car's dv"),
-    "sigma": ("sigma", float, "training context process: std of the lead car's dv"),
-    "pr-prob": ("pr_prob", float, "pr_sac: probability that the adversary's action is executed, in [0, 1]"),
-    "sc-epsilon": ("sc_epsilon", float, "sc_sac: radius of the L-inf ball of input perturbations, >= 0"),
-}
-STATIC_FLAGS = {
-    "K": ("K", int, "number of perturbed next contexts (static: changes shapes)"),
-    "steps": ("total_steps", int, "total env steps (all envs together)"),
-    "learning-starts": ("learning_starts", int, "random-action env steps before updates begin"),
-    "num-envs": ("num_envs", int, "parallel environments"),
-    "updates-per-step": ("updates_per_step", int, "gradient updates per vectorised env step"),
-    "batch-size": ("batch_size", int, "minibatch size"),
-    "buffer-size": ("buffer_size", int, "replay capacity (capped at --steps)"),
-    "chunk-steps": ("chunk_steps", int, "env steps per jitted chunk (one progress line each)"),
-    "pr-ratio": ("pr_ratio", int, "pr_sac: agent updates per adversary policy update (static; its "
-                 "critic learns at every update)"),
-}
-# flag -> (low field, high field, help); two numbers each
-RANGE_FLAGS = {
-    "dr-mu": ("dr_mu_low", "dr_mu_high", "dr_sac: range LOW HIGH of the per-episode mu (default: the "
-              "task's DR range, envs.md; -0.2 0 for the -acc tasks)"),
-    "dr-sigma": ("dr_sigma_low", "dr_sigma_high", "dr_sac: range LOW HIGH of the per-episode sigma "
-                 "(default: the task's DR range, envs.md; 0.2 0.6 for the -acc tasks)"),
-}
 
-ALGO_HELP = ("sac: SAC (RS-SAC with beta = 0); rs_sac: RS-SAC; dr_sac: SAC with (mu, sigma) drawn per "
-             "episode from --dr-mu x --dr-sigma; pr_sac: SAC against a TD3 adversary acting with "
-             "probability --pr-prob; sc_sac: SAC against worst-case input perturbations of size "
-             "--sc-epsilon (see docs/baselines.md)")
+def flag_of(name: str) -> str:
+    """The CLI flag (without --) of a config field."""
+    return FIELDS[name].metadata.get("flag") or name.replace("_", "-")
+
+
+# the tunable leaves that take several values in sweep.py (the DR ranges are pairs: one value each)
+SWEEPABLE = tuple(flag_of(n) for n in TUNABLE_FIELDS if not FIELDS[n].metadata.get("range_flag"))
+
+
+def field_of(flag: str) -> str:
+    """The config field of a CLI flag (without --)."""
+    return next(n for n in FIELDS if flag_of(n) == flag)
+
+
+def _task_defaults(field: str) -> str:
+    """Per-task defaults of mu / sigma / the DR range, from the static task specs."""
+    parts = []
+    for name in envs_mjx.NAMES:
+        s = envs_mjx.spec(name)
+        v = {"mu": s.mu, "sigma": s.sigma, "dr-mu": f"{s.dr_low[0]:g} {s.dr_high[0]:g}",
+             "dr-sigma": f"{s.dr_low[1]:g} {s.dr_high[1]:g}"}[field]
+        parts.append(f"{name} {v:g}" if isinstance(v, float) else f"{name} {v}")
+    return "; ".join(parts)
 
 
 def add_config_flags(p: argparse.ArgumentParser, sweepable=()):
+    """Add a flag per config field; fields in ``sweepable`` take several values."""
+    algo_help = "; ".join(f"{v.name}: {v.summary}" for v in algos.REGISTRY.values())
     p.add_argument("--env", default=_D.env, help=f"task: one of {', '.join(envs_mjx.NAMES)} (default {_D.env})")
-    p.add_argument("--algo", default=_D.algo,
-                   help=f"one of {', '.join(ALGOS)}. {ALGO_HELP} (default {_D.algo})")
-    for flag, (field, typ, hlp) in {**SCALAR_FLAGS, **STATIC_FLAGS}.items():
-        default = getattr(_D, field)
+    p.add_argument("--algo", default=_D.algo, help=f"{algo_help} (docs/baselines.md; default {_D.algo})")
+    ranges = {}
+    for name, f in FIELDS.items():
+        md = f.metadata
+        if name in _SPECIAL:
+            continue
+        if md.get("range_flag"):
+            ranges.setdefault(md["range_flag"], []).append(name)
+            continue
+        flag = flag_of(name)
+        typ = int if name in STATIC_FIELDS else float
+        default = getattr(_D, name)
+        shown = f"per task: {_task_defaults(name)}" if name in ("mu", "sigma") else default
+        hlp = md["help"].replace(" (default: the task's nominal)", "")
         if flag in sweepable:
             p.add_argument(f"--{flag}", type=typ, nargs="+", default=None,
-                           help=f"{hlp}; several values sweep (default {default})")
+                           help=f"{hlp}; several values sweep (default {shown})")
         else:
-            p.add_argument(f"--{flag}", type=typ, default=None, help=f"{hlp} (default {default})")
-    for flag, (_, _, hlp) in RANGE_FLAGS.items():
+            p.add_argument(f"--{flag}", type=typ, default=None, help=f"{hlp} (default {shown})")
+    for flag, (lo, _hi) in ranges.items():
         p.add_argument(f"--{flag}", type=float, nargs=2, metavar=("LOW", "HIGH"), default=None,
-                       help=hlp)
+                       help=f"{FIELDS[lo].metadata['help'].replace(' (default: the task' + chr(39) + 's)', '')} "
+                            f"LOW HIGH (default per task: {_task_defaults(flag)})")
     p.add_argument("--sc-target", action=argparse.BooleanOptionalAction, default=None,
-                   help=f"sc_sac: also take the critic's next value at the worst-case input "
-                        f"(default {'on' if _D.sc_target else 'off'})")
+                   help=f"{FIELDS['sc_target'].metadata['help']} (default {'on' if _D.sc_target else 'off'})")
     p.add_argument("--hidden", type=int, nargs="+", default=None,
-                   help=f"hidden layer sizes (default {' '.join(map(str, _D.hidden))})")
+                   help=f"{FIELDS['hidden'].metadata['help']} (default {' '.join(map(str, _D.hidden))})")
     p.add_argument("--target-dtype", default=None, choices=TARGET_DTYPES,
-                   help=f"precision of the K perturbed target evaluations (default {_D.target_dtype})")
+                   help=f"{FIELDS['target_dtype'].metadata['help']} (default {_D.target_dtype})")
     p.add_argument("--paper", action="store_true",
                    help="the paper's budget: 1M steps, 10k random steps, 1e6 buffer (else the small CPU default)")
 
 
 def config_kwargs(a: argparse.Namespace, skip=()) -> dict:
+    """The config fields given on the command line (as make_config keyword arguments)."""
     kw = {"env": a.env, "algo": a.algo}
     if a.paper:
         kw.update(PAPER_BUDGET)
-    for flag, (field, _, _) in {**SCALAR_FLAGS, **STATIC_FLAGS}.items():
-        if flag in skip:
+    for name, f in FIELDS.items():
+        if name in _SPECIAL or f.metadata.get("range_flag") or flag_of(name) in skip:
             continue
-        v = getattr(a, flag.replace("-", "_"))
+        v = getattr(a, flag_of(name).replace("-", "_"))
         if v is not None:
-            kw[field] = v
-    for flag, (lo, hi, _) in RANGE_FLAGS.items():
+            kw[name] = v
+    for flag, lo, hi in (("dr-mu", "dr_mu_low", "dr_mu_high"), ("dr-sigma", "dr_sigma_low", "dr_sigma_high")):
         v = getattr(a, flag.replace("-", "_"), None)
         if v is not None:
             kw[lo], kw[hi] = float(v[0]), float(v[1])

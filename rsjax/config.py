@@ -1,34 +1,18 @@
-"""Training configuration: one frozen pytree dataclass (rejax style).
+"""Training configuration: one frozen pytree dataclass whose fields are each declared once
+(default, help, valid range) (rejax's config pytree, CleanRL's documented ``Args``).
 
-Static fields (``pytree_node=False``) fix shapes and code paths: the env, the
-algorithm, network sizes, K, batch size, step counts, PR-SAC's update ratio.
-Changing one recompiles. Tunable scalars (beta, c, tau, gamma, learning rates,
-Polyak coefficient, initial alpha, the training context's mu and sigma, DR-SAC's
-range, PR-SAC's adversary probability, SC-SAC's epsilon) are pytree LEAVES, so
-``jax.vmap`` over a stacked batch of configs sweeps them in one compile.
+Static fields (``static=True``: ``pytree_node=False``) fix shapes and code paths:
+changing one recompiles. Tunable scalars are pytree LEAVES, so ``jax.vmap``
+over a stacked batch of configs sweeps them in one compile; they are exactly
+the sweepable fields. ``validate``, the CLI flags (``rsjax.cli``) and sweep's
+list are generated from the declarations below.
 
-Algorithms (``ALGOS``; the baselines of spec rs-mdp.md section 6 are SAC plus
-one piece each, see docs/baselines.md):
-
-    sac      SAC (RS-SAC with beta = 0)
-    rs_sac   RS-SAC (E7)
-    dr_sac   SAC whose training (mu, sigma) is drawn per env and episode from
-             [dr_mu_low, dr_mu_high] x [dr_sigma_low, dr_sigma_high]
-    pr_sac   SAC against a TD3-type adversary acting with probability pr_prob,
-             one adversary policy update per pr_ratio agent updates; its
-             critic learns at every update (rsjax.adversary)
-    sc_sac   SAC whose actor loss (and, with sc_target, critic target) is taken at
-             the worst-case input perturbation in an L-inf ball of radius
-             sc_epsilon, found by one gradient step (rsjax.conservative)
-
-The DR range defaults to NaN, meaning "the task's range" (``env.dr_low`` /
-``env.dr_high``, spec envs.md); for ``dr_sac`` ``make_config`` resolves it to
-numbers (``rsjax.dr`` also falls back to the task's range for a NaN). In JSON
-(``to_dict``/``from_dict``) a NaN is written as null.
-
-Defaults are the paper's values (spec rs-mdp.md section 5) except the budget
-fields (``total_steps``, ``learning_starts``, ``buffer_size``), which are sized
-for a few minutes on a 2-core CPU; ``paper_config`` gives the paper's setting.
+Defaults are the paper's values (docs/method.md) except the budget fields
+(``total_steps``, ``learning_starts``, ``buffer_size``), sized for a few
+minutes on a 2-core CPU; ``paper_config`` (or the CLI's ``--paper``) gives the
+paper's budget. ``mu``/``sigma`` left out become the task's nominal context
+process and the DR range the task's (``envs_mjx.spec``); a DR bound of NaN
+means "the task's" (written as null in JSON).
 """
 from __future__ import annotations
 
@@ -38,52 +22,75 @@ from typing import Tuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
-ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
-SAC_TYPE = ("sac", "dr_sac", "pr_sac", "sc_sac")   # no robust term: beta = 0, K = 0
-DR_FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
 _NAN = float("nan")
 TARGET_DTYPES = ("float32", "bfloat16")
+DR_FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
+
+
+def param(default, help, *, static=False, check=None, what=None, flag=None, low=None, range_flag=None):
+    """Declare a config field: ``check`` = (predicate on an array, "must be ..."); ``what``: a
+    short gloss for error messages; ``low``: the least value of an integer field; ``flag``: the
+    CLI name if not the field's; ``range_flag``: the two fields LOW HIGH of one CLI flag."""
+    return struct.field(pytree_node=not static, default=default,
+                        metadata=dict(help=help, check=check, what=what, flag=flag, low=low,
+                                      range_flag=range_flag))
+
+
+_ge0 = (lambda a: a >= 0, "must be >= 0")
+_gt0 = (lambda a: a > 0, "must be > 0")
+_unit = (lambda a: (a >= 0) & (a < 1), "must be in [0, 1)")
 
 
 @struct.dataclass
 class Config:
-    # --- static: shapes and code paths -------------------------------------------------
-    env: str = struct.field(pytree_node=False, default="hopper_acc")
-    algo: str = struct.field(pytree_node=False, default="rs_sac")
-    K: int = struct.field(pytree_node=False, default=16)
-    hidden: Tuple[int, ...] = struct.field(pytree_node=False, default=(256, 256))
-    batch_size: int = struct.field(pytree_node=False, default=256)
-    num_envs: int = struct.field(pytree_node=False, default=1)
-    updates_per_step: int = struct.field(pytree_node=False, default=1)
-    total_steps: int = struct.field(pytree_node=False, default=10_000)      # env steps, all envs
-    learning_starts: int = struct.field(pytree_node=False, default=1_000)   # random-action steps
-    chunk_steps: int = struct.field(pytree_node=False, default=1_000)       # env steps per host chunk
-    buffer_size: int = struct.field(pytree_node=False, default=1_000_000)
-    target_dtype: str = struct.field(pytree_node=False, default="bfloat16")  # perturbed-target path
-    pr_ratio: int = struct.field(pytree_node=False, default=10)      # PR-SAC: agent updates per adversary
-    #                                                                  policy update
-    sc_target: bool = struct.field(pytree_node=False, default=True)  # SC-SAC: also attack the critic target
-    # --- tunable leaves --------------------------------------------------------------
-    beta: float = 0.3
-    c: float = 0.5
-    tau: float = 0.01
-    gamma: float = 0.99
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
-    alpha_lr: float = 3e-4
-    polyak: float = 5e-3
-    init_alpha: float = 1.0
-    mu: float = 0.0       # training context process (nominal)
-    sigma: float = 0.2
-    # baselines (spec rs-mdp.md section 6); each is read only by its own algo
-    dr_mu_low: float = _NAN      # DR-SAC range of mu and sigma; NaN: the task's range
-    dr_mu_high: float = _NAN
-    dr_sigma_low: float = _NAN
-    dr_sigma_high: float = _NAN
-    pr_prob: float = 0.1         # PR-SAC: probability that the adversary's action is executed
-    sc_epsilon: float = 0.005    # SC-SAC: radius of the L-inf ball of input perturbations
+    # --- static: shapes and code paths -----------------------------------------------
+    env: str = param("hopper_acc", "task (envs_mjx registry)", static=True)
+    algo: str = param("rs_sac", "algorithm (rsjax.algos registry)", static=True)
+    K: int = param(16, "number of perturbed next contexts (E6)", static=True, low=0)
+    hidden: Tuple[int, ...] = param((256, 256), "hidden layer sizes of actor and critics", static=True)
+    batch_size: int = param(256, "minibatch size", static=True, low=1)
+    num_envs: int = param(1, "parallel environments", static=True, low=1)
+    updates_per_step: int = param(1, "gradient updates per vectorised env step", static=True, low=1)
+    total_steps: int = param(10_000, "total env steps (all envs together)", static=True, low=1, flag="steps")
+    learning_starts: int = param(1_000, "random-action env steps before updates begin", static=True, low=0)
+    chunk_steps: int = param(1_000, "env steps per jitted chunk (one progress line and checkpoint grain)",
+                             static=True, low=1)
+    buffer_size: int = param(1_000_000, "replay capacity (allocated: at most the run's env steps)",
+                             static=True, low=1)
+    target_dtype: str = param("bfloat16", "matmul input precision of the K perturbed target evaluations "
+                              "(float32 accumulation)", static=True)
+    pr_ratio: int = param(10, "pr_sac: agent updates per adversary policy update (its critic learns "
+                          "at every update)", static=True, low=1)
+    sc_target: bool = param(True, "sc_sac: also take the critic's next value at the worst-case input",
+                            static=True)
+    # --- tunable leaves (sweepable) --------------------------------------------------
+    beta: float = param(0.3, "weight of the robust softmin term (E7)", check=_unit)
+    c: float = param(0.5, "noise clip: perturbed contexts z' + U(-c, c) (E6)", check=_ge0, what="noise clip")
+    tau: float = param(0.01, "softmin temperature (E5)", check=_gt0)
+    gamma: float = param(0.99, "discount", check=_unit)
+    actor_lr: float = param(3e-4, "actor learning rate", check=_gt0)
+    critic_lr: float = param(3e-4, "critic learning rate", check=_gt0)
+    alpha_lr: float = param(3e-4, "temperature learning rate", check=_gt0)
+    polyak: float = param(5e-3, "Polyak coefficient of the target critics",
+                          check=(lambda a: (a > 0) & (a <= 1), "must be in (0, 1]"))
+    init_alpha: float = param(1.0, "initial entropy temperature", check=_gt0)
+    mu: float = param(0.0, "training context process: mean of the per-step context change "
+                      "(default: the task's nominal)")
+    sigma: float = param(0.2, "training context process: its standard deviation (default: the task's "
+                         "nominal)", check=_ge0)
+    dr_mu_low: float = param(_NAN, "dr_sac: range of the per-episode mu (default: the task's)",
+                             range_flag="dr-mu")
+    dr_mu_high: float = param(_NAN, "", range_flag="dr-mu")
+    dr_sigma_low: float = param(_NAN, "dr_sac: range of the per-episode sigma (default: the task's)",
+                                range_flag="dr-sigma")
+    dr_sigma_high: float = param(_NAN, "", range_flag="dr-sigma")
+    pr_prob: float = param(0.1, "pr_sac: probability that the adversary's action is executed",
+                           check=(lambda a: (a >= 0) & (a <= 1), "must be in [0, 1]"), what="adversary probability")
+    sc_epsilon: float = param(0.005, "sc_sac: radius of the L-inf ball of input perturbations", check=_ge0,
+                              what="perturbation radius")
 
     # derived static quantities -------------------------------------------------------
     @property
@@ -102,96 +109,59 @@ class Config:
     @property
     def robust(self) -> bool:
         """Whether the perturbed-context term of E7 is built at all (static)."""
-        return self.algo == "rs_sac" and self.K > 0
+        from rsjax import algos
+        return algos.get(self.algo).robust and self.K > 0
 
 
-STATIC_FIELDS = tuple(f.name for f in dataclasses.fields(Config) if not f.metadata.get("pytree_node", True))
-TUNABLE_FIELDS = tuple(f.name for f in dataclasses.fields(Config) if f.metadata.get("pytree_node", True))
+FIELDS = {f.name: f for f in dataclasses.fields(Config)}
+STATIC_FIELDS = tuple(n for n, f in FIELDS.items() if not f.metadata.get("pytree_node", True))
+TUNABLE_FIELDS = tuple(n for n, f in FIELDS.items() if f.metadata.get("pytree_node", True))
+
+
+def _array(name, v):
+    """v as a float array, or None when traced (a sweep: checked before stacking)."""
+    if isinstance(v, jax.core.Tracer):
+        return None
+    try:
+        return np.asarray(v, np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {v!r}") from None
 
 
 def validate(cfg: Config) -> Config:
     """Raise ValueError naming the problem for any out-of-range setting."""
     import envs_mjx
+    from rsjax import algos
 
     if cfg.env not in envs_mjx.NAMES:
         raise ValueError(f"unknown env {cfg.env!r}; known envs: {', '.join(envs_mjx.NAMES)}")
-    if cfg.algo not in ALGOS:
-        raise ValueError(f"unknown algo {cfg.algo!r}; known algos: {', '.join(ALGOS)}")
+    variant = algos.get(cfg.algo)
     if cfg.target_dtype not in TARGET_DTYPES:
         raise ValueError(f"target_dtype must be one of {TARGET_DTYPES}, got {cfg.target_dtype!r}")
-
-    def scalar(name):
+    for name, f in FIELDS.items():
         v = getattr(cfg, name)
-        try:
-            arr = jnp.asarray(v)
-        except Exception:  # noqa: BLE001
-            raise ValueError(f"{name} must be a number, got {v!r}")
-        if isinstance(arr, jax.core.Tracer):
-            return None
-        if not bool(jnp.all(jnp.isfinite(arr))):
-            raise ValueError(f"{name} must be finite, got {v!r}")
-        return arr
-
-    checks = {
-        "beta": (lambda a: (a >= 0) & (a < 1), "beta must be in [0, 1)"),
-        "tau": (lambda a: a > 0, "tau must be > 0"),
-        "c": (lambda a: a >= 0, "c (noise clip) must be >= 0"),
-        "gamma": (lambda a: (a >= 0) & (a < 1), "gamma must be in [0, 1)"),
-        "actor_lr": (lambda a: a > 0, "actor_lr must be > 0"),
-        "critic_lr": (lambda a: a > 0, "critic_lr must be > 0"),
-        "alpha_lr": (lambda a: a > 0, "alpha_lr must be > 0"),
-        "polyak": (lambda a: (a > 0) & (a <= 1), "polyak must be in (0, 1]"),
-        "init_alpha": (lambda a: a > 0, "init_alpha must be > 0"),
-        "sigma": (lambda a: a >= 0, "sigma must be >= 0"),
-        "mu": (lambda a: a == a, "mu must be a number"),
-    }
-    for name, (ok, msg) in checks.items():
-        arr = scalar(name)
-        if arr is not None and not bool(jnp.all(ok(arr))):
-            raise ValueError(f"{msg}, got {getattr(cfg, name)!r}")
-    if cfg.algo in SAC_TYPE:
-        beta = scalar("beta")
-        if beta is not None and bool(jnp.any(beta != 0)):
-            what = "RS-SAC with beta = 0" if cfg.algo == "sac" else "a SAC-type baseline (beta = 0)"
-            raise ValueError(f"algo {cfg.algo!r} is {what}; got beta != 0 (use --algo rs_sac)")
-    for name, (ok, msg) in {
-            "pr_prob": (lambda a: (a >= 0) & (a <= 1), "pr_prob (adversary probability) must be in [0, 1]"),
-            "sc_epsilon": (lambda a: a >= 0, "sc_epsilon (perturbation radius) must be >= 0")}.items():
-        arr = scalar(name)
-        if arr is not None and not bool(jnp.all(ok(arr))):
-            raise ValueError(f"{msg}, got {getattr(cfg, name)!r}")
-    dr = {}
-    for name in DR_FIELDS:       # NaN means "the task's range" (resolved by make_config)
-        v = getattr(cfg, name)
-        try:
-            arr = jnp.asarray(v, jnp.float32)
-        except Exception:  # noqa: BLE001
-            raise ValueError(f"{name} must be a number, got {v!r}")
-        if isinstance(arr, jax.core.Tracer):
-            continue
-        if bool(jnp.any(jnp.isinf(arr))):
-            raise ValueError(f"{name} must be finite (or NaN for the task's default), got {v!r}")
-        dr[name] = arr
+        md = f.metadata
+        if name in TUNABLE_FIELDS:
+            arr = _array(name, v)
+            if arr is None:
+                continue
+            if name in DR_FIELDS:                       # NaN: the task's range
+                if np.any(np.isinf(arr)):
+                    raise ValueError(f"{name} must be finite (or NaN for the task's default), got {v!r}")
+                continue
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} must be finite, got {v!r}")
+            if md["check"] is not None and not np.all(md["check"][0](arr)):
+                gloss = f" ({md['what']})" if md["what"] else ""
+                raise ValueError(f"{name}{gloss} {md['check'][1]}, got {v!r}")
+        elif md["low"] is not None and (not isinstance(v, int) or isinstance(v, bool) or v < md["low"]):
+            raise ValueError(f"{name} must be an integer >= {md['low']}, got {v!r}")
+    dr = {n: a for n in DR_FIELDS if (a := _array(n, getattr(cfg, n))) is not None}
     for lo, hi in (("dr_mu_low", "dr_mu_high"), ("dr_sigma_low", "dr_sigma_high")):
-        if lo in dr and hi in dr and bool(jnp.any(dr[lo] > dr[hi])):
+        if lo in dr and hi in dr and np.any(dr[lo] > dr[hi]):
             raise ValueError(f"DR range: {lo} ({getattr(cfg, lo)!r}) must be <= {hi} ({getattr(cfg, hi)!r})")
-    if "dr_sigma_low" in dr and bool(jnp.any(dr["dr_sigma_low"] < 0)):
+    if "dr_sigma_low" in dr and np.any(dr["dr_sigma_low"] < 0):
         raise ValueError(f"DR range: dr_sigma_low must be >= 0, got {cfg.dr_sigma_low!r}")
-    if not isinstance(cfg.pr_ratio, int) or isinstance(cfg.pr_ratio, bool) or cfg.pr_ratio < 1:
-        raise ValueError(f"pr_ratio (agent updates per adversary policy update) must be an integer >= 1, "
-                         f"got {cfg.pr_ratio!r}")
-    if not isinstance(cfg.sc_target, bool):
-        raise ValueError(f"sc_target must be True or False, got {cfg.sc_target!r}")
-    if cfg.algo == "rs_sac" and cfg.K < 1:
-        beta = scalar("beta")
-        if beta is None or bool(jnp.any(beta > 0)):
-            raise ValueError(f"K must be >= 1 when beta > 0, got K={cfg.K}")
-    ints = dict(batch_size=1, num_envs=1, updates_per_step=1, total_steps=1,
-                learning_starts=0, chunk_steps=1, buffer_size=1)
-    for name, lo in ints.items():
-        v = getattr(cfg, name)
-        if not isinstance(v, int) or v < lo:
-            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
     if not cfg.hidden or any((not isinstance(h, int)) or h < 1 for h in cfg.hidden):
         raise ValueError(f"hidden must be a non-empty tuple of positive ints, got {cfg.hidden!r}")
     if cfg.learning_starts < cfg.batch_size:
@@ -200,17 +170,9 @@ def validate(cfg: Config) -> Config:
         raise ValueError(f"total_steps ({cfg.total_steps}) must exceed learning_starts ({cfg.learning_starts})")
     if cfg.buffer_size < cfg.batch_size:
         raise ValueError(f"buffer_size ({cfg.buffer_size}) must be >= batch_size ({cfg.batch_size})")
+    if variant.check is not None:
+        variant.check(cfg)
     return cfg
-
-
-def task_dr_range(env_name: str):
-    """The task's DR-SAC range as a dict of the four ``DR_FIELDS`` (spec envs.md)."""
-    import envs_mjx
-
-    env = envs_mjx.make(env_name)
-    (mu_lo, sig_lo), (mu_hi, sig_hi) = env.dr_low, env.dr_high
-    return dict(dr_mu_low=float(mu_lo), dr_mu_high=float(mu_hi),
-                dr_sigma_low=float(sig_lo), dr_sigma_high=float(sig_hi))
 
 
 def _is_nan(v) -> bool:
@@ -223,31 +185,31 @@ def _is_nan(v) -> bool:
 def make_config(**kwargs) -> Config:
     """Build and validate a Config.
 
-    The SAC-type algorithms (``sac`` and the baselines) default to beta = 0 and
-    K = 0. For ``dr_sac``, DR range fields left out (or NaN) become the task's
-    range; the other algorithms do not read them and keep NaN. ``mu`` and
-    ``sigma`` left out become the task's nominal training context process
-    (``env.default_params``: e.g. sigma 0.2 for the -acc tasks, 0.3 for Ant-cross).
+    The algorithm's declared defaults apply first (the SAC-type algorithms:
+    beta = 0, K = 0). ``mu``/``sigma`` left out become the task's nominal
+    context process; for ``dr_sac`` DR bounds left out (or NaN) become the
+    task's range (other algorithms do not read them and keep NaN).
     """
-    if kwargs.get("algo") in SAC_TYPE:
-        kwargs.setdefault("beta", 0.0)
-        kwargs.setdefault("K", 0)
+    import envs_mjx
+    from rsjax import algos
+
+    algo = kwargs.get("algo", Config.algo)
+    if algo in algos.REGISTRY:                 # (an unknown algo is reported by validate)
+        for k, v in algos.get(algo).defaults.items():
+            kwargs.setdefault(k, v)
     if "hidden" in kwargs:
         kwargs["hidden"] = tuple(int(h) for h in kwargs["hidden"])
-    if "mu" not in kwargs or "sigma" not in kwargs:
-        import envs_mjx
-        name = kwargs.get("env", Config.env)
-        if name in envs_mjx.NAMES:           # (an unknown env is reported by validate)
-            nominal = envs_mjx.make(name).default_params
-            kwargs.setdefault("mu", round(float(nominal.mu), 6))       # float32 -> the decimal
-            kwargs.setdefault("sigma", round(float(nominal.sigma), 6))
+    name = kwargs.get("env", Config.env)
+    spec = envs_mjx.spec(name) if name in envs_mjx.NAMES else None    # (unknown: reported by validate)
+    if spec is not None:
+        kwargs.setdefault("mu", spec.mu)
+        kwargs.setdefault("sigma", spec.sigma)
     cfg = Config(**kwargs)
-    # resolved only where it is used: building a task (an MJX model) can take seconds
-    if cfg.algo == "dr_sac" and any(_is_nan(getattr(cfg, n)) for n in DR_FIELDS):
-        import envs_mjx
-        if cfg.env in envs_mjx.NAMES:        # (an unknown env is reported by validate)
-            task = task_dr_range(cfg.env)
-            cfg = cfg.replace(**{n: task[n] for n in DR_FIELDS if _is_nan(getattr(cfg, n))})
+    variant = algos.REGISTRY.get(cfg.algo)
+    if spec is not None and variant is not None and "dr_mu_low" in variant.fields:
+        (mu_lo, sig_lo), (mu_hi, sig_hi) = spec.dr_low, spec.dr_high
+        task = dict(dr_mu_low=mu_lo, dr_mu_high=mu_hi, dr_sigma_low=sig_lo, dr_sigma_high=sig_hi)
+        cfg = cfg.replace(**{n: float(task[n]) for n in DR_FIELDS if _is_nan(getattr(cfg, n))})
     return validate(cfg)
 
 
@@ -263,22 +225,22 @@ def paper_config(**kwargs) -> Config:
 
 
 def to_dict(cfg: Config) -> dict:
+    """JSON-ready fields (NaN as null)."""
     out = {}
-    for f in dataclasses.fields(Config):
-        v = getattr(cfg, f.name)
+    for name in FIELDS:
+        v = getattr(cfg, name)
         if isinstance(v, tuple):
             v = list(v)
         elif hasattr(v, "tolist"):
             v = v.tolist()
         if isinstance(v, float) and math.isnan(v):
             v = None          # JSON has no NaN; from_dict reads null back as NaN
-        out[f.name] = v
+        out[name] = v
     return out
 
 
 def from_dict(d: dict) -> Config:
-    names = {f.name for f in dataclasses.fields(Config)}
-    unknown = set(d) - names
+    unknown = set(d) - set(FIELDS)
     if unknown:
         raise ValueError(f"unknown config fields: {sorted(unknown)}")
     d = dict(d)

@@ -1,5 +1,4 @@
-"""Actor and twin critic (spec rs-mdp.md section 4): ReLU MLPs, tanh-squashed Gaussian actor;
-and PR-SAC's adversary: a deterministic tanh actor with its own twin critic (same sizes)."""
+"""Actor and twin critic (docs/method.md): ReLU MLPs, a tanh-squashed Gaussian actor."""
 from __future__ import annotations
 
 from typing import Sequence
@@ -61,17 +60,6 @@ class Actor(nn.Module):
         return actor_head(MLP(self.hidden, 2 * self.action_size)(obs))
 
 
-class DeterministicActor(nn.Module):
-    """PR-SAC's TD3-type adversary: a = tanh(MLP(x)); applied through ``mlp_apply``."""
-
-    hidden: Sequence[int]
-    action_size: int
-
-    @nn.compact
-    def __call__(self, obs):
-        return jnp.tanh(MLP(self.hidden, self.action_size)(obs))
-
-
 class Critic(nn.Module):
     """One Q-network Q(x, a); the twin is two parameter sets stacked on axis 0."""
 
@@ -102,12 +90,12 @@ class Networks:
     """
 
     def __init__(self, obs_size: int, action_size: int, hidden: Sequence[int]):
-        self.obs_size, self.action_size = obs_size, action_size
-        self.actor = Actor(tuple(hidden), action_size)
-        self.critic = Critic(tuple(hidden))
-        self.adversary = DeterministicActor(tuple(hidden), action_size)
+        self.obs_size, self.action_size, self.hidden = obs_size, action_size, tuple(hidden)
+        self.actor = Actor(self.hidden, action_size)
+        self.critic = Critic(self.hidden)
 
-    def _init_pair(self, actor_module, key):
+    def init_pair(self, actor_module, key):
+        """(parameters of ``actor_module``, twin critic parameters) for this config's sizes."""
         ka, kc = jax.random.split(key)
         obs = jnp.zeros((1, self.obs_size))
         act = jnp.zeros((1, self.action_size))
@@ -117,15 +105,7 @@ class Networks:
 
     def init(self, key):
         """(actor, twin critic) parameters."""
-        return self._init_pair(self.actor, key)
-
-    def init_adversary(self, key):
-        """(deterministic actor, twin critic) parameters of PR-SAC's adversary."""
-        return self._init_pair(self.adversary, key)
-
-    def adversary_action(self, adv_params, obs):
-        """The adversary's deterministic action tanh(MLP(x)) in [-1, 1]^A."""
-        return jnp.tanh(mlp_apply(adv_params, obs))
+        return self.init_pair(self.actor, key)
 
     def policy(self, actor_params, obs, key, dtype=None):
         mean, log_std = actor_head(mlp_apply(actor_params, obs, dtype))

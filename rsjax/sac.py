@@ -1,18 +1,11 @@
-"""SAC losses and one gradient update (spec rs-mdp.md section 4), RS-SAC via ``robust.rs_target``.
-
-The baselines that change the update (spec section 6) are hooks here, each
-traced only for its algorithm, so ``sac`` and ``rs_sac`` compile exactly the
-code they always did:
-
-- ``pr_sac``: the critic target mixes in the adversary's next action with
-  probability ``pr_prob`` (``rsjax.adversary``); actor and temperature are SAC's.
-- ``sc_sac``: the actor loss is taken at the worst-case input x + delta, and with
-  ``sc_target`` the critic's next value at x' + delta' (``rsjax.conservative``).
-- ``dr_sac`` changes only the environments (``rsjax.dr``), not the update.
+"""SAC's losses and one gradient update (docs/method.md), the critic target being E7
+(``rsjax.robust.rs_target``); an algorithm's hooks (``rsjax.variant.Variant``) change
+the target's input, mix into the target, or move the actor loss's input.
 
 Learning rates are traced leaves of the config, so Adam is optax's
-``scale_by_adam`` followed by a multiplication by -lr done here; that keeps a
-sweep over learning rates inside one compile.
+``scale_by_adam`` followed by a multiplication by -lr here; that keeps a sweep
+over learning rates inside one compile. ``adam_step``, ``polyak`` and
+``twin_critic_loss`` are the shared pieces every agent of rsjax uses.
 """
 from __future__ import annotations
 
@@ -21,12 +14,10 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from rsjax import adversary as adversary_lib
-from rsjax import conservative
 from rsjax.networks import Networks
 from rsjax.robust import rs_target
 
-_ADAM = optax.scale_by_adam()
+ADAM = optax.scale_by_adam()
 
 
 @struct.dataclass
@@ -44,94 +35,80 @@ def init_agent(nets: Networks, key, init_alpha) -> AgentState:
     actor, critic = nets.init(key)
     log_alpha = jnp.log(jnp.asarray(init_alpha, jnp.float32))
     return AgentState(actor=actor, critic=critic, target=critic, log_alpha=log_alpha,
-                      actor_opt=_ADAM.init(actor), critic_opt=_ADAM.init(critic),
-                      alpha_opt=_ADAM.init(log_alpha))
+                      actor_opt=ADAM.init(actor), critic_opt=ADAM.init(critic),
+                      alpha_opt=ADAM.init(log_alpha))
 
 
-def _adam_step(params, grads, opt_state, lr):
-    updates, opt_state = _ADAM.update(grads, opt_state, params)
-    params = jax.tree_util.tree_map(lambda p, u: p - lr * u, params, updates)
-    return params, opt_state
+def adam_step(params, grads, opt_state, lr):
+    """params - lr * Adam(grads), with lr possibly traced."""
+    updates, opt_state = ADAM.update(grads, opt_state, params)
+    return jax.tree_util.tree_map(lambda p, u: p - lr * u, params, updates), opt_state
 
 
-def critic_target(nets: Networks, agent: AgentState, batch, key, cfg, env, adversary=None):
-    """y of E7 for a batch (gradient-free), for the config's algorithm.
+def polyak(target, params, rate):
+    """(1 - rate) target + rate params, leaf by leaf."""
+    return jax.tree_util.tree_map(lambda t, p: (1.0 - rate) * t + rate * p, target, params)
 
-    ``adversary`` (an ``rsjax.adversary.AdversaryState``) is required by pr_sac.
-    """
+
+def twin_critic_loss(nets: Networks, critic_params, obs, action, y):
+    """sum_j mean_b (Q_j(x_b, a_b) - y_b)^2 over the twin; returns (loss, Q (2, B))."""
+    q = nets.q_twin(critic_params, obs, action)
+    return jnp.sum(jnp.mean((q - y[None]) ** 2, axis=1)), q
+
+
+def critic_target(nets: Networks, variant, agent: AgentState, batch, key, cfg, env, extra=None):
+    """y of E7 for a batch (gradient-free), with the variant's target hooks."""
     alpha = jnp.exp(agent.log_alpha)
-    policy = lambda o, k: nets.policy(agent.actor, o, k)                      # noqa: E731
-    q_targ = lambda o, a: nets.q_min(agent.target, o, a)                       # noqa: E731
     dtype = jnp.bfloat16 if cfg.target_dtype == "bfloat16" else None
     next_obs = batch["next_obs"]
-    if cfg.algo == "sc_sac" and cfg.sc_target:
-        # attack Qmin'(x', f(x'; xi'_0)) with the xi'_0 that rs_target draws a'_0 with
-        k0 = jax.random.split(key, 3)[0]
-        next_obs = next_obs + conservative.perturbation(
-            conservative.q_attack(nets, agent.actor, agent.target, k0), next_obs, cfg.sc_epsilon)
+    if variant.target_obs is not None:
+        next_obs = variant.target_obs(nets, agent, next_obs, key, cfg)
     y = rs_target(
-        key, batch["reward"], batch["terminated"], next_obs, policy, q_targ,
+        key, batch["reward"], batch["terminated"], next_obs,
+        lambda o, k: nets.policy(agent.actor, o, k), lambda o, a: nets.q_min(agent.target, o, a),
         target_policy=lambda o, k: nets.policy(agent.actor, o, k, dtype),
         target_q=lambda o, a: nets.q_min(agent.target, o, a, dtype),
         alpha=alpha, gamma=cfg.gamma, beta=cfg.beta, c=cfg.c, tau=cfg.tau,
-        K=cfg.K if cfg.robust else 0, context_idx=env.context_idx,
+        K=cfg.K if (variant.robust and cfg.K > 0) else 0, context_idx=env.context_idx,
         low=env.context_low, high=env.context_high)
-    if cfg.algo == "pr_sac":
-        if adversary is None:
-            raise ValueError("pr_sac's critic target needs the adversary state")
-        # (1-p) y_sac + p y_adv, written so that p = 0 returns y_sac to the bit
-        y_adv = adversary_lib.agent_target_adversary_branch(
-            nets, agent, adversary, batch, jax.random.fold_in(key, 1), cfg)
-        y = y + cfg.pr_prob * (y_adv - y)
+    if variant.mix_target is not None:
+        y = variant.mix_target(nets, agent, extra, batch, key, cfg, y)
     return y
 
 
-def update(nets: Networks, agent: AgentState, batch, key, cfg, env, adversary=None):
-    """One SAC-type update: critic on y (E7), then actor and temperature, then Polyak.
+def update(nets: Networks, variant, agent: AgentState, batch, key, cfg, env, extra=None):
+    """One update: critic on y (E7), then actor and temperature, then Polyak.
 
-    ``adversary``: the PR-SAC adversary's state (pr_sac only; it is not updated here).
+    ``extra``: the algorithm's own state (read by its hooks; not updated here).
     """
     k_targ, k_actor = jax.random.split(key)
-    y = critic_target(nets, agent, batch, k_targ, cfg, env, adversary)
-
-    def critic_loss(cp):
-        q = nets.q_twin(cp, batch["obs"], batch["action"])                     # (2, B)
-        return jnp.sum(jnp.mean((q - y[None]) ** 2, axis=1)), q
-
-    (c_loss, q), c_grads = jax.value_and_grad(critic_loss, has_aux=True)(agent.critic)
-    critic, critic_opt = _adam_step(agent.critic, c_grads, agent.critic_opt, cfg.critic_lr)
+    y = critic_target(nets, variant, agent, batch, k_targ, cfg, env, extra)
+    (c_loss, q), c_grads = jax.value_and_grad(
+        lambda cp: twin_critic_loss(nets, cp, batch["obs"], batch["action"], y), has_aux=True)(agent.critic)
+    critic, critic_opt = adam_step(agent.critic, c_grads, agent.critic_opt, cfg.critic_lr)
 
     alpha = jnp.exp(agent.log_alpha)
     obs = batch["obs"]
-    if cfg.algo == "sc_sac":
-        # the policy's (and critic's) input at its worst case within |delta|_inf <= eps,
-        # delta attacking Qmin(x, f(x; xi)) with the xi of the loss below
-        obs = obs + conservative.perturbation(
-            conservative.q_attack(nets, agent.actor, critic, k_actor), obs, cfg.sc_epsilon)
+    if variant.actor_obs is not None:
+        obs = variant.actor_obs(nets, agent.actor, critic, obs, k_actor, cfg)
 
     def actor_loss(ap):
         a, logp = nets.policy(ap, obs, k_actor)
-        qmin = nets.q_min(critic, obs, a)
-        return jnp.mean(alpha * logp - qmin), logp
+        return jnp.mean(alpha * logp - nets.q_min(critic, obs, a)), logp
 
     (a_loss, logp), a_grads = jax.value_and_grad(actor_loss, has_aux=True)(agent.actor)
-    actor, actor_opt = _adam_step(agent.actor, a_grads, agent.actor_opt, cfg.actor_lr)
+    actor, actor_opt = adam_step(agent.actor, a_grads, agent.actor_opt, cfg.actor_lr)
 
     target_entropy = -float(nets.action_size)
-    if cfg.algo == "sc_sac":     # the temperature tracks the entropy at the data's (clean) inputs
+    if variant.actor_obs is not None:     # the temperature tracks the entropy at the data's inputs
         _, logp = nets.policy(agent.actor, batch["obs"], k_actor)
     logp = jax.lax.stop_gradient(logp)
+    al_loss, al_grad = jax.value_and_grad(
+        lambda la: -jnp.exp(la) * jnp.mean(logp + target_entropy))(agent.log_alpha)
+    log_alpha, alpha_opt = adam_step(agent.log_alpha, al_grad, agent.alpha_opt, cfg.alpha_lr)
 
-    def alpha_loss(la):
-        return -jnp.exp(la) * jnp.mean(logp + target_entropy)
-
-    al_loss, al_grad = jax.value_and_grad(alpha_loss)(agent.log_alpha)
-    log_alpha, alpha_opt = _adam_step(agent.log_alpha, al_grad, agent.alpha_opt, cfg.alpha_lr)
-
-    target = jax.tree_util.tree_map(lambda t, p: (1.0 - cfg.polyak) * t + cfg.polyak * p,
-                                    agent.target, critic)
-    new = AgentState(actor=actor, critic=critic, target=target, log_alpha=log_alpha,
-                     actor_opt=actor_opt, critic_opt=critic_opt, alpha_opt=alpha_opt)
+    new = AgentState(actor=actor, critic=critic, target=polyak(agent.target, critic, cfg.polyak),
+                     log_alpha=log_alpha, actor_opt=actor_opt, critic_opt=critic_opt, alpha_opt=alpha_opt)
     metrics = dict(critic_loss=c_loss, actor_loss=a_loss, alpha=jnp.exp(log_alpha),
                    q_mean=jnp.mean(q), entropy=-jnp.mean(logp))
     return new, metrics

@@ -1,4 +1,5 @@
-"""The training loop as pure functions: ``make_train(config) -> train(key)`` (PureJaxRL style).
+"""The training loop as pure functions: ``make_train(config) -> Trainer`` (PureJaxRL style;
+docs/method.md).
 
 Everything (env stepping, the replay buffer, updates) is inside one jit:
 
@@ -7,22 +8,21 @@ Everything (env stepping, the replay buffer, updates) is inside one jit:
                             [num_envs env steps, store, updates_per_step updates]
     train(key)           -> {"state", "metrics"}: init + lax.scan over all chunks
 
-The baselines (spec rs-mdp.md section 6) are configurations of this one loop:
-``dr_sac`` passes a per-episode context sampler to the auto-reset (``rsjax.dr``),
-``pr_sac`` mixes the adversary into the behaviour and runs its update on a
-counter (``rsjax.adversary``; the adversary's state is ``TrainState.adversary``,
-None for every other algorithm), and ``pr_sac``/``sc_sac`` change the update
-itself inside ``rsjax.sac``.
+An algorithm enters only through its ``Variant``'s hooks (``rsjax.algos``):
+a per-episode context sampler, behaviour mixing, its own state
+(``TrainState.extra``) with its update, its chunk metrics; the update's hooks
+are called in ``rsjax.sac``.
 
-``train``, ``init`` and ``run_chunk`` take an optional ``config`` argument with the
-same static fields as the one given to ``make_train``; its tunable leaves may be
-traced, so ``jax.vmap(train)(keys, rsjax.config.stack(configs))`` trains a
-population in one compile. The host-side shell (``rsjax.run``) calls
+``train``, ``init`` and ``run_chunk`` take an optional ``config`` with the same
+static fields as the one given to ``make_train``; its tunable leaves may be
+traced, so ``jax.vmap(trainer.train)(keys, rsjax.config.stack(configs))``
+trains a population in one compile. The host-side shell (``rsjax.run``) calls
 ``init``/``run_chunk`` to log, checkpoint and resume between chunks.
 """
 from __future__ import annotations
 
-from typing import Optional
+import dataclasses
+from typing import Any, Callable, Optional
 
 import jax
 import jax.numpy as jnp
@@ -30,16 +30,14 @@ from flax import struct
 
 import envs_mjx
 from envs_mjx import step_autoreset_batch
-from rsjax import adversary as adversary_lib
-from rsjax import dr, replay, sac
+from rsjax import algos, replay, sac
 from rsjax.config import Config, validate
 from rsjax.networks import Networks
+from rsjax.variant import Variant
 
 METRIC_NAMES = ("episode_return", "episode_length", "episodes", "reward_mean",
                 "critic_loss", "actor_loss", "alpha", "q_mean", "entropy")
-PR_METRIC_NAMES = ("adversary_frac", "adversary_updates", "adversary_critic_loss",
-                   "adversary_actor_loss", "adversary_q")      # pr_sac only
-_PER_ADV_UPDATE = ("adversary_actor_loss", "adversary_updates")   # summed, then / adversary_updates
+_UPDATE_METRICS = ("critic_loss", "actor_loss", "alpha", "q_mean", "entropy")
 
 
 @struct.dataclass
@@ -53,51 +51,69 @@ class TrainState:
     env_steps: jax.Array              # total env steps so far (int32)
     updates: jax.Array                # gradient updates so far (int32)
     chunk: jax.Array                  # chunks completed (int32)
-    adversary: Optional[adversary_lib.AdversaryState] = None   # pr_sac only
+    extra: Optional[Any] = None       # the algorithm's own state (Variant.init_extra), else None
 
 
-def make_train(config: Config):
-    """Return ``train(key, config=None)``; the returned function also carries
-    ``.init``, ``.run_chunk``, ``.env`` and ``.nets`` for the host loop and evaluation."""
+@dataclasses.dataclass(frozen=True, eq=False)     # hashed by identity (a jit static)
+class Trainer:
+    """What ``make_train`` returns; calling it is ``train``."""
+
+    config: Config
+    variant: Variant
+    env: Any
+    nets: Networks
+    capacity: int                     # replay rows actually allocated: min(buffer_size, total_steps)
+    init: Callable
+    run_chunk: Callable
+    train: Callable
+    act: Callable
+
+    def __call__(self, key, config=None):
+        return self.train(key, config)
+
+
+def buffer_capacity(cfg: Config) -> int:
+    """The replay capacity allocated: ``buffer_size`` capped at the run's env steps."""
+    return min(cfg.buffer_size, max(cfg.total_steps, cfg.batch_size))
+
+
+def make_train(config: Config) -> Trainer:
     validate(config)
     base = config
+    variant = algos.get(base.algo)
     env = envs_mjx.make(base.env)
     nets = Networks(env.obs_size, env.action_size, base.hidden)
-    capacity = min(base.buffer_size, max(base.total_steps, base.batch_size))
+    capacity = buffer_capacity(base)
     n = base.num_envs
 
     def _cfg(cfg):
         return base if cfg is None else cfg
 
-    pr = base.algo == "pr_sac"
-
-    def _reset_params_fn(cfg):
-        return dr.make_sampler(cfg, env) if base.algo == "dr_sac" else None
+    def _sampler(cfg):
+        return None if variant.context_sampler is None else variant.context_sampler(cfg, env)
 
     def act(ts: TrainState, key, config=None):
         """The executed (behaviour) actions for ``ts.env_state.obs`` after learning starts:
-        the agent's sampled actions, for pr_sac the adversary's with probability pr_prob.
-        Returns (actions, from_adversary) (from_adversary: float32 0/1 per env, or None)."""
+        the agent's sampled actions, changed by the variant's behaviour hook.
+        Returns (actions, stats) (stats: the hook's per-iteration sums, {} without one)."""
         cfg = _cfg(config)
-        k_act, k_coin = jax.random.split(key)
+        k_act, k_mix = jax.random.split(key)
         obs = ts.env_state.obs
         action, _ = nets.policy(ts.agent.actor, obs, k_act)
-        if not pr:
-            return action, None
-        return adversary_lib.mix_actions(k_coin, action, nets.adversary_action(ts.adversary.actor, obs),
-                                         cfg.pr_prob)
+        if variant.behaviour is None:
+            return action, {}
+        return variant.behaviour(nets, ts.extra, obs, action, k_mix, cfg)
 
     def _env_iteration(cfg, ts: TrainState, key, random_actions: bool):
         obs = ts.env_state.obs
-        stats = {}
         if random_actions:
             k_act, _ = jax.random.split(key)
             action = jax.random.uniform(k_act, (n, env.action_size), minval=-1.0, maxval=1.0)
+            stats = {}
         else:
-            action, from_adv = act(ts, key, cfg)
-            if pr:
-                stats["adversary_actions"] = jnp.sum(from_adv)
-        env_state, out = step_autoreset_batch(env, ts.env_state, action, _reset_params_fn(cfg))
+            action, stats = act(ts, key, cfg)
+            stats = dict(stats)
+        env_state, out = step_autoreset_batch(env, ts.env_state, action, _sampler(cfg))
         buffer = replay.add(ts.buffer, dict(obs=obs, action=action, reward=out.reward,
                                             next_obs=out.next_obs, terminated=out.terminated))
         done = jnp.maximum(out.terminated, out.truncated)
@@ -116,19 +132,18 @@ def make_train(config: Config):
         agent = sac.init_agent(nets, k_net, cfg.init_alpha)
         params = env.make_params(cfg.mu, cfg.sigma)
         env_keys = jax.random.split(k_env, n)
-        sampler = _reset_params_fn(cfg)
+        sampler = _sampler(cfg)
         if sampler is None:
             env_state = jax.vmap(lambda k: env.reset(k, params))(env_keys)
-        else:        # DR-SAC: every env's first episode draws its own (mu, sigma) too
+        else:        # every env's first episode draws its own context parameters too
             param_keys = jax.random.split(jax.random.fold_in(k_env, 1), n)
             env_state = jax.vmap(lambda k, kp: env.reset(k, sampler(kp, params)))(env_keys, param_keys)
         example = dict(obs=jnp.zeros(env.obs_size), action=jnp.zeros(env.action_size),
                        reward=jnp.float32(0), next_obs=jnp.zeros(env.obs_size), terminated=jnp.float32(0))
-        adversary = adversary_lib.init(nets, jax.random.fold_in(k_net, 1)) if pr else None
+        extra = None if variant.init_extra is None else variant.init_extra(nets, jax.random.fold_in(k_net, 1), cfg)
         ts = TrainState(agent=agent, buffer=replay.init(capacity, example), env_state=env_state,
                         ep_return=jnp.zeros(n), ep_length=jnp.zeros(n), key=k_state,
-                        env_steps=jnp.int32(0), updates=jnp.int32(0), chunk=jnp.int32(0),
-                        adversary=adversary)
+                        env_steps=jnp.int32(0), updates=jnp.int32(0), chunk=jnp.int32(0), extra=extra)
 
         def body(ts, k):
             ts, _ = _env_iteration(cfg, ts, k, random_actions=True)
@@ -137,40 +152,25 @@ def make_train(config: Config):
         ts, _ = jax.lax.scan(body, ts, jax.random.split(k_prefill, base.prefill_iters))
         return ts
 
-    def _adversary_step(cfg, adv, agent, batch, key, u):
-        """After agent update number u (from 0): the adversary's critic step, and after every
-        pr_ratio-th one its actor step."""
-        adv, m = adversary_lib.critic_update(nets, adv, agent, batch, key, cfg)
-
-        def run(a):
-            a, am = adversary_lib.actor_update(nets, a, batch, cfg)
-            return a, dict(am, adversary_updates=jnp.float32(1))
-
-        def skip(a):
-            return a, dict(adversary_actor_loss=jnp.float32(0), adversary_updates=jnp.float32(0))
-
-        adv, am = jax.lax.cond(u % base.pr_ratio == base.pr_ratio - 1, run, skip, adv)
-        return adv, dict(m, **am)
-
     def _iteration(cfg, ts: TrainState, _):
         key, k_env, k_upd = jax.random.split(ts.key, 3)
         ts = ts.replace(key=key)
         ts, stats = _env_iteration(cfg, ts, k_env, random_actions=False)
 
         def one_update(carry, k):
-            agent, adv, u = carry
+            agent, extra, u = carry
             k_batch, k_loss = jax.random.split(k)
             batch = replay.sample(ts.buffer, k_batch, base.batch_size)
-            agent, m = sac.update(nets, agent, batch, k_loss, cfg, env, adversary=adv)
-            if pr:
-                adv, am = _adversary_step(cfg, adv, agent, batch, jax.random.fold_in(k, 1), u)
-                m.update(am)
-            return (agent, adv, u + 1), m
+            agent, m = sac.update(nets, variant, agent, batch, k_loss, cfg, env, extra)
+            if variant.update_extra is not None:
+                extra, em = variant.update_extra(nets, extra, agent, batch, jax.random.fold_in(k, 1), cfg, u)
+                m.update(em)
+            return (agent, extra, u + 1), m
 
-        (agent, adv, _), m = jax.lax.scan(one_update, (ts.agent, ts.adversary, ts.updates),
-                                          jax.random.split(k_upd, base.updates_per_step))
-        ts = ts.replace(agent=agent, adversary=adv, updates=ts.updates + base.updates_per_step)
-        stats.update({k: jnp.sum(v) if k in _PER_ADV_UPDATE else jnp.mean(v) for k, v in m.items()})
+        (agent, extra, _), m = jax.lax.scan(one_update, (ts.agent, ts.extra, ts.updates),
+                                            jax.random.split(k_upd, base.updates_per_step))
+        ts = ts.replace(agent=agent, extra=extra, updates=ts.updates + base.updates_per_step)
+        stats.update({k: jnp.sum(v) if k in variant.summed else jnp.mean(v) for k, v in m.items()})
         return ts, stats
 
     def run_chunk(ts: TrainState, config=None):
@@ -184,24 +184,16 @@ def make_train(config: Config):
             episode_length=jnp.where(episodes > 0, jnp.sum(s["finished_length"]) / safe, nan),
             episodes=episodes,
             reward_mean=jnp.sum(s["reward_sum"]) / (base.chunk_iters * n),
-            **{k: jnp.mean(s[k]) for k in ("critic_loss", "actor_loss", "alpha", "q_mean", "entropy")},
+            **{k: jnp.mean(s[k]) for k in _UPDATE_METRICS},
             env_steps=ts.env_steps, updates=ts.updates)
-        if pr:
-            n_adv = jnp.sum(s["adversary_updates"])
-            metrics.update(
-                adversary_frac=jnp.sum(s["adversary_actions"]) / (base.chunk_iters * n),
-                adversary_updates=n_adv,
-                adversary_actor_loss=jnp.where(n_adv > 0, jnp.sum(s["adversary_actor_loss"])
-                                               / jnp.maximum(n_adv, 1.0), nan),
-                **{k: jnp.mean(s[k]) for k in ("adversary_critic_loss", "adversary_q")})
+        if variant.chunk_metrics is not None:
+            metrics.update(variant.chunk_metrics(s, base.chunk_iters * n))
         return ts.replace(chunk=ts.chunk + 1), metrics
 
     def train(key, config=None):
         ts = init(key, config)
-        ts, metrics = jax.lax.scan(lambda t, _: run_chunk(t, config), ts, None,
-                                   length=base.num_chunks)
+        ts, metrics = jax.lax.scan(lambda t, _: run_chunk(t, config), ts, None, length=base.num_chunks)
         return {"state": ts, "metrics": metrics}
 
-    train.init, train.run_chunk, train.env, train.nets, train.config = init, run_chunk, env, nets, base
-    train.act = act
-    return train
+    return Trainer(config=base, variant=variant, env=env, nets=nets, capacity=capacity, init=init,
+                   run_chunk=run_chunk, train=train, act=act)

@@ -12,7 +12,10 @@ import numpy as np
 import pytest
 
 import envs_mjx
-from rsjax import adversary, checkpoint, conservative, dr, replay, sac
+from rsjax import algos, checkpoint, replay, sac
+from rsjax.algos import dr_sac as dr
+from rsjax.algos import pr_sac as adversary
+from rsjax.algos import sc_sac as conservative
 from rsjax.config import from_dict, make_config, stack, to_dict
 from rsjax.networks import Networks
 from rsjax.run import run
@@ -57,12 +60,12 @@ def test_each_algorithm_trains_end_to_end_without_nan(runs, algo):
     for k in ("critic_loss", "actor_loss", "alpha", "q_mean", "entropy"):
         assert np.all(np.isfinite(np.asarray(m[k]))), (algo, k, m[k])
     assert int(res["state"].updates) == cfg.num_chunks * cfg.chunk_iters * cfg.updates_per_step
-    for leaf in jax.tree_util.tree_leaves((res["state"].agent, res["state"].adversary)):
+    for leaf in jax.tree_util.tree_leaves((res["state"].agent, res["state"].extra)):
         assert np.all(np.isfinite(np.asarray(leaf)))
     if algo == "pr_sac":
         for k in ("adversary_critic_loss", "adversary_actor_loss", "adversary_q"):
             assert np.all(np.isfinite(np.asarray(m[k]))), (k, m[k])
-    assert (res["state"].adversary is None) == (algo != "pr_sac")
+    assert (res["state"].extra is None) == (algo != "pr_sac")
 
 
 def test_baseline_defaults_and_validation():
@@ -224,9 +227,10 @@ def test_pr_executed_action_is_the_adversarys_with_probability_p(runs):
 
     @jax.jit
     def draw(keys):
-        actions, used = jax.vmap(lambda k: train.act(ts, k))(keys)
+        actions, stats = jax.vmap(lambda k: train.act(ts, k))(keys)
+        used = stats["adversary_actions"][:, None]          # one env: the count is its 0/1 flag
         agent_a = jax.vmap(lambda k: train.nets.policy(ts.agent.actor, obs, jax.random.split(k)[0])[0])(keys)
-        return actions, used, agent_a, train.nets.adversary_action(ts.adversary.actor, obs)
+        return actions, used, agent_a, adversary.action(ts.extra.actor, obs)
 
     actions, used, agent_a, adv_a = map(np.asarray, draw(jax.random.split(jax.random.PRNGKey(5), 4000)))
     is_adv = np.all(np.abs(actions - adv_a[None]) < 1e-6, axis=-1)
@@ -250,13 +254,13 @@ def test_pr_adversary_actor_step_moves_the_agents_q_down(runs):
     neg = jax.tree_util.tree_map(lambda x: x, ts.agent.critic)
     last = neg["params"]["MLP_0"]["Dense_2"]
     neg["params"]["MLP_0"]["Dense_2"] = {"kernel": -last["kernel"], "bias": -last["bias"]}
-    adv = ts.adversary.replace(critic=neg)
+    adv = ts.extra.replace(critic=neg)
 
     obs, act = batch["obs"], batch["action"]
 
     @jax.jit
     def step(adv, c):
-        q1 = lambda ap: jnp.mean(nets.q_twin(ts.agent.critic, obs, nets.adversary_action(ap, obs))[0])  # noqa: E731
+        q1 = lambda ap: jnp.mean(nets.q_twin(ts.agent.critic, obs, adversary.action(ap, obs))[0])  # noqa: E731
         new, m = adversary.actor_update(nets, adv, batch, c)
         sign = nets.q_twin(adv.critic, obs, act) + nets.q_twin(ts.agent.critic, obs, act)
         return q1(adv.actor), q1(new.actor), m["adversary_actor_loss"], jnp.max(jnp.abs(sign))
@@ -279,7 +283,7 @@ def test_pr_trained_adversary_finds_actions_the_agent_values_less(runs):
         q = lambda a: jnp.mean(nets.q_min(ts.agent.critic, obs, a))  # noqa: E731
         adv0 = adversary.init(nets, jax.random.PRNGKey(123))
         rnd = jax.random.uniform(jax.random.PRNGKey(2), (obs.shape[0], nets.action_size), minval=-1, maxval=1)
-        return (q(nets.adversary_action(ts.adversary.actor, obs)), q(nets.adversary_action(adv0.actor, obs)),
+        return (q(adversary.action(ts.extra.actor, obs)), q(adversary.action(adv0.actor, obs)),
                 q(rnd), q(nets.deterministic(ts.agent.actor, obs)))
 
     q_adv, q_adv0, q_rnd, q_agent = map(float, qs(ts))
@@ -302,10 +306,10 @@ def test_pr_critic_target_mixes_in_the_adversary(runs):
     ts, nets, env = res["state"], train.nets, train.env
     batch = _batch(ts, 0, 128)
     key = jax.random.PRNGKey(9)
-    target = jax.jit(lambda c, adv: sac.critic_target(nets, ts.agent, batch, key, c, env, adv))
-    y, y_sac = target(cfg, ts.adversary), target(cfg.replace(pr_prob=0.0), ts.adversary)
+    target = jax.jit(lambda c, adv: sac.critic_target(nets, algos.get(c.algo), ts.agent, batch, key, c, env, adv))
+    y, y_sac = target(cfg, ts.extra), target(cfg.replace(pr_prob=0.0), ts.extra)
     y_adv = jax.jit(adversary.agent_target_adversary_branch, static_argnums=0)(
-        nets, ts.agent, ts.adversary, batch, jax.random.fold_in(key, 1), cfg)
+        nets, ts.agent, ts.extra, batch, jax.random.fold_in(key, 1), cfg)
     np.testing.assert_allclose(np.asarray(y), 0.9 * np.asarray(y_sac) + 0.1 * np.asarray(y_adv),
                                rtol=1e-5, atol=1e-5)
     sac_cfg = cfg.replace(algo="sac")
@@ -322,7 +326,7 @@ def test_pr_resume_equals_uninterrupted(tmp_path, small_kwargs):
     resumed = run(cfg, part, seed=2, resume=True, quiet=True)
     assert int(resumed["state"].chunk) == cfg.num_chunks
     assert _leaves_equal(full["state"], resumed["state"])
-    assert resumed["state"].adversary is not None
+    assert resumed["state"].extra is not None
     rows = open(os.path.join(part, "metrics.jsonl")).read().strip().splitlines()
     assert "adversary_frac" in json.loads(rows[-1])
     assert checkpoint.latest_step(os.path.join(part, "checkpoints")) == cfg.num_chunks
@@ -381,13 +385,13 @@ def test_sc_update_attacks_the_actor_and_the_target(runs):
     ts, nets, env = res["state"], train.nets, train.env
     batch = _batch(ts, 0, 256)
     key = jax.random.PRNGKey(4)
-    target = jax.jit(lambda c: sac.critic_target(nets, ts.agent, batch, key, c, env))
+    target = jax.jit(lambda c: sac.critic_target(nets, algos.get(c.algo), ts.agent, batch, key, c, env))
     y_on, y_off, y_zero = target(cfg), target(cfg.replace(sc_target=False)), target(cfg.replace(sc_epsilon=0.0))
     # no attack = SAC's target (to rounding: eps is traced here, so the attack is computed)
     np.testing.assert_allclose(np.asarray(y_off), np.asarray(y_zero), rtol=1e-5)
     assert float(jnp.mean(y_on)) < float(jnp.mean(y_off))                  # conservative next value
     # the actor loss at the worst case exceeds the clean one (same xi)
-    update = jax.jit(lambda c: sac.update(nets, ts.agent, batch, key, c, env)[1])
+    update = jax.jit(lambda c: sac.update(nets, algos.get(c.algo), ts.agent, batch, key, c, env)[1])
     m_sc, m_0 = update(cfg), update(cfg.replace(sc_epsilon=0.0, sc_target=False))
     assert float(m_sc["actor_loss"]) > float(m_0["actor_loss"])
     assert float(m_sc["entropy"]) == pytest.approx(float(m_0["entropy"]), rel=1e-6)   # alpha sees clean x

@@ -177,3 +177,53 @@ def test_batched_autoreset_equals_vmapped_single():
     b, _ = jax.vmap(lambda s, x: step_autoreset(env, s, x))(states.replace(t=jnp.zeros(4, jnp.int32)), acts)
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+# ---------------------------------------------------------------- static task facts (envs_mjx.spec)
+def _assert_spec_matches(name, env):
+    s = envs_mjx.spec(name)
+    assert isinstance(s, envs_mjx.TaskSpec) and isinstance(s.context, envs_mjx.ContextSpec)
+    assert np.float32(s.mu) == env.default_params.mu and np.float32(s.sigma) == env.default_params.sigma
+    assert s.dr_low == tuple(env.dr_low) and s.dr_high == tuple(env.dr_high)
+    assert s.eval_mu == tuple(env.eval_mu) and s.eval_sigma == tuple(env.eval_sigma)
+    assert s.context.resolve(env.obs_size) == tuple(env.context_idx)
+    assert s.context.low == tuple(env.context_low) and s.context.high == tuple(env.context_high)
+    assert len(s.context.idx) == len(s.context.low) == len(s.context.high)
+
+
+@pytest.mark.parametrize("name", ["point_acc", "inventory"])
+def test_spec_agrees_with_the_built_env(name):
+    _assert_spec_matches(name, envs_mjx.make(name))
+
+
+def test_spec_agrees_with_hopper_acc(hopper_env):
+    _assert_spec_matches("hopper_acc", hopper_env)
+
+
+def test_spec_imports_no_physics():
+    """spec() answers for every task without importing brax, MuJoCo or building anything."""
+    import subprocess
+    import sys
+    code = ("import sys, envs_mjx\n"
+            "specs = [envs_mjx.spec(n) for n in envs_mjx.NAMES]\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('brax', 'mujoco'))\n"
+            "assert not bad, bad\n"
+            "assert not envs_mjx._CACHE\n"
+            "print(len(specs))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str(len(envs_mjx.NAMES))
+    with pytest.raises(ValueError, match="unknown env 'nope'.*hopper_acc"):
+        envs_mjx.spec("nope")
+
+
+def test_mjx_import_drops_only_the_absent_warp_lines():
+    from envs_mjx.brax_utils import without_warp_absent
+    text = ("Failed to import warp: No module named 'warp'\n"
+            "Failed to import mujoco_warp: No module named 'warp'\n"
+            "Failed to import warp: CUDA driver initialization failed\n"
+            "Failed to import mujoco_warp: No module named 'warp.foo'\n"
+            "something else\n")
+    assert without_warp_absent(text) == ("Failed to import warp: CUDA driver initialization failed\n"
+                                         "Failed to import mujoco_warp: No module named 'warp.foo'\n"
+                                         "something else\n")

@@ -8,7 +8,7 @@ import pytest
 import envs_mjx
 from envs_mjx import lead_car
 from envs_mjx.base import ContextParams
-from envs_mjx.hopper_acc import BraxTask
+from envs_mjx.brax_utils import BraxTask
 
 
 @pytest.fixture(scope="module")

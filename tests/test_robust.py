@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import envs_mjx
-from rsjax import replay, sac
+from rsjax import algos, replay, sac
 from rsjax.config import make_config
 from rsjax.networks import Networks
 from rsjax.robust import perturb_contexts, rs_target, softmin
@@ -78,7 +78,7 @@ def test_beta_zero_target_equals_sac_target_exactly():
     rs = make_config(env="point_acc", algo="rs_sac", beta=0.0, K=16)
     plain = make_config(env="point_acc", algo="sac")
     assert plain.K == 0 and not plain.robust and rs.robust
-    f = jax.jit(lambda cfg, k: sac.critic_target(nets, agent, batch, k, cfg, env), static_argnums=())
+    f = jax.jit(lambda cfg, k: sac.critic_target(nets, algos.get(cfg.algo), agent, batch, k, cfg, env), static_argnums=())
     y_rs = f(rs, jax.random.PRNGKey(9))
     y_sac = f(plain, jax.random.PRNGKey(9))
     np.testing.assert_array_equal(np.asarray(y_rs), np.asarray(y_sac))
@@ -114,8 +114,8 @@ def test_reduced_precision_target_close_to_float32(dtype):
     nets = Networks(env.obs_size, env.action_size, (64, 64))
     agent, batch = _batch_and_agent(env, nets, jax.random.PRNGKey(11))
     cfg = make_config(env="point_acc", algo="rs_sac", beta=0.3, K=16)
-    y32 = sac.critic_target(nets, agent, batch, jax.random.PRNGKey(12), cfg, env)
-    ylo = sac.critic_target(nets, agent, batch, jax.random.PRNGKey(12), cfg.replace(target_dtype=dtype), env)
+    y32 = sac.critic_target(nets, algos.get(cfg.algo), agent, batch, jax.random.PRNGKey(12), cfg, env)
+    ylo = sac.critic_target(nets, algos.get(cfg.algo), agent, batch, jax.random.PRNGKey(12), cfg.replace(target_dtype=dtype), env)
     scale = float(jnp.abs(y32).max())
     assert float(jnp.abs(ylo - y32).max()) < 0.02 * scale + 0.02
 

@@ -1,0 +1,47 @@
+"""DR-SAC: SAC whose training context process (mu, sigma) is drawn per episode
+(docs/baselines.md, DR-SAC).
+
+    (mu, sigma) ~ U[dr_mu_low, dr_mu_high] x U[dr_sigma_low, dr_sigma_high]   at every reset
+
+The range is the config's ``dr_*`` leaves; a NaN means the task's range.
+Evaluation does not use this: it resets with fixed (mu, sigma).
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from rsjax.algos.rs_sac import SAC_DEFAULTS, check_beta_zero
+from rsjax.variant import Variant
+
+FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
+
+
+def dr_range(cfg, env):
+    """((mu_low, mu_high), (sigma_low, sigma_high)) as float32 arrays (traceable)."""
+    (mu_lo, sig_lo), (mu_hi, sig_hi) = env.dr_low, env.dr_high
+
+    def pick(v, default):
+        v = jnp.asarray(v, jnp.float32)
+        return jnp.where(jnp.isnan(v), jnp.float32(default), v)
+
+    return ((pick(cfg.dr_mu_low, mu_lo), pick(cfg.dr_mu_high, mu_hi)),
+            (pick(cfg.dr_sigma_low, sig_lo), pick(cfg.dr_sigma_high, sig_hi)))
+
+
+def make_sampler(cfg, env):
+    """``sample_params(key, params) -> params`` with (mu, sigma) ~ U(mu range) x U(sigma range);
+    every other field of the task's params pytree is kept."""
+    (mu_lo, mu_hi), (sig_lo, sig_hi) = dr_range(cfg, env)
+
+    def sample_params(key, params):
+        k_mu, k_sigma = jax.random.split(key)
+        mu = jax.random.uniform(k_mu, jnp.shape(params.mu), minval=mu_lo, maxval=mu_hi)
+        sigma = jax.random.uniform(k_sigma, jnp.shape(params.sigma), minval=sig_lo, maxval=sig_hi)
+        return params.replace(mu=mu.astype(jnp.float32), sigma=sigma.astype(jnp.float32))
+
+    return sample_params
+
+
+DR_SAC = Variant(name="dr_sac", summary="SAC with (mu, sigma) drawn per episode from --dr-mu x --dr-sigma",
+                 defaults=SAC_DEFAULTS, check=check_beta_zero, fields=FIELDS, context_sampler=make_sampler)
