@@ -12,8 +12,6 @@ restores the run's latest checkpoint and writes ``RUN_DIR/eval/robustness.csv``,
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import os
 import sys
 import time
@@ -22,22 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-
-def episode_return(env, policy_fn, key, params):
-    """One full episode under ``policy_fn(obs) -> action``; returns (return, length)."""
-    state = env.reset(key, params)
-
-    def body(carry, _):
-        state, alive, ret, length = carry
-        nstate, out = env.step(state, policy_fn(state.obs))
-        ret = ret + alive * out.reward
-        length = length + alive
-        alive = alive * (1.0 - jnp.maximum(out.terminated, out.truncated))
-        return (nstate, alive, ret, length), None
-
-    (_, _, ret, length), _ = jax.lax.scan(body, (state, jnp.float32(1), jnp.float32(0), jnp.float32(0)),
-                                          None, length=env.max_steps)
-    return ret, length
+from rsjax import io
+from rsjax.rollout import episode_return
 
 
 def evaluate_grid(env, nets, actor_params, key, mus, sigmas, episodes: int = 8):
@@ -61,17 +45,14 @@ def write_results(returns, mus, sigmas, out_dir, title=""):
     os.makedirs(out_dir, exist_ok=True)
     returns = np.asarray(returns)
     mean, std = returns.mean(-1), returns.std(-1)
-    with open(os.path.join(out_dir, "robustness.csv"), "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["mu", "sigma", "mean_return", "std_return", "episodes"])
-        for i, m in enumerate(mus):
-            for j, s in enumerate(sigmas):
-                w.writerow([m, s, f"{mean[i, j]:.4f}", f"{std[i, j]:.4f}", returns.shape[-1]])
+    io.write_csv(os.path.join(out_dir, "robustness.csv"),
+                 [[m, s, f"{mean[i, j]:.4f}", f"{std[i, j]:.4f}", returns.shape[-1]]
+                  for i, m in enumerate(mus) for j, s in enumerate(sigmas)],
+                 header=["mu", "sigma", "mean_return", "std_return", "episodes"])
     summary = {"mu": list(map(float, mus)), "sigma": list(map(float, sigmas)),
                "mean_return": mean.tolist(), "std_return": std.tolist(),
                "grid_average": float(mean.mean()), "episodes": int(returns.shape[-1])}
-    with open(os.path.join(out_dir, "robustness.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+    io.write_json(os.path.join(out_dir, "robustness.json"), summary)
     plots.heatmap(mean, mus, sigmas, os.path.join(out_dir, "heatmap.png"), title=title)
     return summary
 

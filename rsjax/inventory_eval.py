@@ -24,8 +24,6 @@ The run form writes ``RUN_DIR/eval/items.csv`` and ``items.json``.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import os
 import sys
 import time
@@ -35,20 +33,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs_mjx.inventory import base_stock_action
+from rsjax import io
+from rsjax.rollout import rollout
 
 LEVELS = tuple(float(x) for x in np.arange(0.0, 40.01, 0.5))
 
 
 def episode_stats(env, policy_fn, key, params):
-    """One episode without auto-reset; returns dict(ret, demand, sold, order) totals."""
-    state = env.reset(key, params)
-
-    def body(state, _):
-        nstate, out = env.step(state, policy_fn(state.obs))
-        return nstate, (out.reward, out.info["demand"], out.info["sold"], out.info["order"])
-
-    _, (r, d, s, o) = jax.lax.scan(body, state, None, length=env.max_steps)
-    return dict(ret=r.sum(), demand=d.sum(), sold=s.sum(), order=o.mean())
+    """One episode (``rsjax.rollout``); returns dict(ret, demand, sold, order) totals."""
+    t = rollout(env, policy_fn, key, params,
+                record=lambda state, out: {k: out.info[k] for k in ("demand", "sold", "order")})
+    return dict(ret=t["reward"].sum(), demand=t["demand"].sum(), sold=t["sold"].sum(), order=t["order"].mean())
 
 
 def evaluate_windows(env, policy_fn, params, key=None):
@@ -126,15 +121,11 @@ def evaluate_run(run_dir: str, log=print):
     base = baseline_report(env, log=log)
     out_dir = os.path.join(run_dir, "eval")
     os.makedirs(out_dir, exist_ok=True)
-    with open(os.path.join(out_dir, "items.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["split", "item", "start", "ret", "normalised_return", "fill_rate", "mean_order"])
-        w.writeheader()
-        for split in ("test", "train"):
-            for r in res[split][0]:
-                w.writerow({"split": split, **r})
+    io.write_csv(os.path.join(out_dir, "items.csv"),
+                 [{"split": split, **r} for split in ("test", "train") for r in res[split][0]],
+                 header=["split", "item", "start", "ret", "normalised_return", "fill_rate", "mean_order"])
     summary = dict(checkpoint_step=meta["step"], policy={s: res[s][1] for s in res}, base_stock=base)
-    with open(os.path.join(out_dir, "items.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+    io.write_json(os.path.join(out_dir, "items.json"), summary)
     for split in ("train", "test"):
         s = res[split][1]
         log(f"policy {split:5s}: mean return {s['ret']:8.1f}  normalised {s['normalised_return']:.3f}  "
@@ -157,8 +148,7 @@ def main(argv=None):
             import envs_mjx
             rep = baseline_report(envs_mjx.make("inventory"))
             if a.json:
-                with open(a.json, "w") as f:
-                    json.dump(rep, f, indent=1)
+                io.write_json(a.json, rep)
     except (ValueError, RuntimeError, FileNotFoundError) as e:
         sys.exit(f"error: {e}")
 

@@ -23,9 +23,7 @@ import os
 import time
 
 import jax
-import numpy as np
-
-from rsjax import checkpoint, plots
+from rsjax import checkpoint, io, plots
 from rsjax.config import Config, from_dict, to_dict
 from rsjax.train import make_train
 
@@ -45,9 +43,11 @@ def load_run_config(out_dir: str):
     path = os.path.join(out_dir, "config.json")
     if not os.path.exists(path):
         raise checkpoint.CheckpointError(f"{out_dir} is not a run folder (no config.json)")
-    with open(path) as f:
-        d = json.load(f)
-    return from_dict(d["config"]), int(d["seed"])
+    d = io.read_json(path)
+    try:
+        return from_dict(d["config"]), int(d["seed"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{path}: not an rsjax run config ({e})") from None
 
 
 def _read_metrics(path: str, upto_chunk: int):
@@ -91,8 +91,8 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
         if checkpoint.latest_step(ckpt_dir) is not None:
             raise checkpoint.CheckpointError(
                 f"{out_dir} already holds checkpoints; use --resume to continue it or a new --out")
-        with open(os.path.join(out_dir, "config.json"), "w") as f:
-            json.dump({"config": to_dict(cfg), "seed": int(seed)}, f, indent=1)
+        io.write_json(os.path.join(out_dir, "config.json"),
+                      {"config": to_dict(cfg), "seed": int(seed), "buffer_capacity": train.capacity})
         ts = init(jax.random.PRNGKey(seed))
         start, rows = 0, []
         if not quiet:
@@ -101,7 +101,7 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
                 f"{cfg.chunk_iters * cfg.num_envs} steps follow")
     with open(metrics_path, "w") as f:
         for r in rows:
-            f.write(json.dumps(r) + "\n")
+            f.write(io.dumps_line(r) + "\n")
 
     done_here = 0
     t_loop = time.time()
@@ -119,7 +119,7 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
             sps = (m["env_steps"] - steps_at_loop) / max(now - t_loop, 1e-9)
         m["steps_per_s"] = sps
         with open(metrics_path, "a") as f:
-            f.write(json.dumps(m) + "\n")
+            f.write(io.dumps_line(m) + "\n")
         rows.append(m)
         if on_chunk is not None:
             on_chunk(i, ts)

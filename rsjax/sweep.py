@@ -17,17 +17,15 @@ device count; the padding is dropped from the results.
 """
 from __future__ import annotations
 
-import csv
 import itertools
-import json
 import os
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from rsjax import io
 from rsjax.config import STATIC_FIELDS, TUNABLE_FIELDS, Config, stack, to_dict, validate
 from rsjax.train import make_train
 
@@ -125,12 +123,9 @@ def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None
 
 
 def write(out_dir, rows, metrics, base):
-    os.makedirs(out_dir, exist_ok=True)
-    with open(os.path.join(out_dir, "results.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    with open(os.path.join(out_dir, "results.json"), "w") as f:
-        json.dump({"base_config": to_dict(base), "runs": rows,
-                   "curves": {k: np.asarray(v).tolist() for k, v in metrics.items()
-                              if k in ("episode_return", "env_steps", "critic_loss", "alpha")}}, f)
+    """results.csv (one row per member) and results.json (strict JSON: NaN as null)."""
+    io.write_csv(os.path.join(out_dir, "results.csv"), rows)
+    io.write_json(os.path.join(out_dir, "results.json"),
+                  {"base_config": to_dict(base), "runs": rows,
+                   "curves": {k: v for k, v in metrics.items()
+                              if k in ("episode_return", "env_steps", "critic_loss", "alpha")}}, indent=None)

@@ -12,9 +12,7 @@ span the rewards. Deterministic given ``seed``. See docs/tabular_acc.md.
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
 import os
 import time
 from typing import Callable, Optional, Sequence, Tuple
@@ -22,6 +20,8 @@ from typing import Callable, Optional, Sequence, Tuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from rsjax import io
 
 from . import plots
 from .evaluation import (finite_horizon_optimal_values, finite_horizon_return, monte_carlo_returns,
@@ -37,10 +37,7 @@ def _mean_std(a) -> Tuple[float, float]:
 
 
 def _write_csv(path, header, rows):
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(rows)
+    io.write_csv(path, rows, header=header)
 
 
 def _scenario_returns(model, policy, horizon):
@@ -225,8 +222,7 @@ def run_acc_study(out_dir: str, reward: str = "raw", seeds: int = 10,
                         for b in betas},
         "learned_vs_exact": compare, "mc_episodes": mc_episodes,
     }
-    with open(os.path.join(out_dir, f"summary_{reward}.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+    io.write_json(os.path.join(out_dir, f"summary_{reward}.json"), summary)
     plots.plot_study(out_dir, reward, cfg, out, beta_arr, betas, exact, scen, fixed_states, qq, model)
     log(f"[{reward}] wrote results to {out_dir} ({time.time() - t0:.1f}s)")
     return summary

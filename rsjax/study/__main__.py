@@ -1,0 +1,3 @@
+from rsjax.study.cli import main
+
+main()

@@ -1,0 +1,68 @@
+"""``python -m rsjax.study {robustness,ablation-c,inventory}``: parse the flags, call the study."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from rsjax.study.ablation import ABLATION_C, ablation_c
+from rsjax.study.inventory import inventory
+from rsjax.study.robustness import ROBUSTNESS_ALGOS, robustness
+
+
+def main(argv=None):
+    from rsjax.cli import add_config_flags
+
+    p = argparse.ArgumentParser(prog="python -m rsjax.study", description="Robustness studies.")
+    sub = p.add_subparsers(dest="study", required=True)
+    for name, hlp in (("robustness", "train algorithms, evaluate on the (mu, sigma) grid, plot"),
+                      ("ablation-c", "RS-SAC noise-clip ablation as one vmapped sweep"),
+                      ("inventory", "SAC, RS-SAC, SC-SAC and base-stock on the held-out demand items")):
+        q = sub.add_parser(name, help=hlp)
+        add_config_flags(q, sweepable=("c",) if name == "ablation-c" else ())
+        q.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
+        q.add_argument("--out", required=True, help="study folder")
+        q.add_argument("--eval-policies", type=int, default=4 if name == "robustness" else 3,
+                       help="policies of the last N chunks to evaluate per seed (default "
+                            f"{4 if name == 'robustness' else 3}; the paper: 10)")
+        q.add_argument("--episodes", type=int, default=8 if name == "robustness" else 4,
+                       help="episodes per grid point and policy (default "
+                            f"{8 if name == 'robustness' else 4}; the paper: 8)")
+        q.add_argument("--grid-mu", type=float, nargs="+", default=None, help="grid mu values (default: the task's)")
+        q.add_argument("--grid-sigma", type=float, nargs="+", default=None,
+                       help="grid sigma values (default: the task's)")
+        if name == "inventory":
+            q.add_argument("--algos", nargs="+", default=["sac", "rs_sac", "sc_sac"],
+                           help="algorithms (default sac rs_sac sc_sac; rs_sac uses beta 0.01 unless --beta)")
+        if name == "robustness":
+            q.add_argument("--algos", nargs="+", default=list(ROBUSTNESS_ALGOS),
+                           help=f"algorithms (default {' '.join(ROBUSTNESS_ALGOS)}: the paper's five)")
+            q.add_argument("--fixed-mu", type=float, nargs="+", default=None,
+                           help="mu values of the return-vs-sigma figure (default: the grid's lowest, the "
+                                "training mu and the grid's highest)")
+            q.add_argument("--work", default=None, help="folder for the resumable run folders "
+                           "(default OUT/_runs; not meant to be committed)")
+            q.add_argument("--force", action="store_true", help="redo pieces that already have results")
+    a = p.parse_args(argv)
+    from rsjax.utils import enable_compilation_cache
+    enable_compilation_cache()
+    try:
+        if a.eval_policies < 1 or a.episodes < 1:
+            raise ValueError("--eval-policies and --episodes must be >= 1")
+        from rsjax.cli import config_kwargs
+        overrides = config_kwargs(a, skip=("c",) if a.study == "ablation-c" else ())
+        for k in ("env", "algo"):
+            overrides.pop(k)
+        common = dict(out=a.out, seeds=a.seeds, overrides=overrides)
+        grid = dict(eval_policies=a.eval_policies, episodes=a.episodes, grid_mu=a.grid_mu, grid_sigma=a.grid_sigma)
+        if a.study == "robustness":
+            return robustness(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, work_dir=a.work, force=a.force,
+                              **grid, **common)
+        if a.study == "ablation-c":
+            return ablation_c(env=a.env, c_values=a.c or ABLATION_C, **grid, **common)
+        return inventory(algos=a.algos, **common)
+    except ValueError as e:
+        sys.exit(f"error: {e}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,172 @@
+"""The locomotion robustness study (experiments.md item 2) at the grain of one (algorithm, seed):
+each piece trains (``rsjax.run``, resumable), evaluates its last policies on the (mu, sigma) grid
+and writes ``ALGO/seed{S}.json`` + ``_actor.npz``; ``summarise_robustness`` aggregates the pieces
+present (see ``rsjax.study`` and docs/results.md)."""
+from __future__ import annotations
+
+import os
+import time
+
+import jax
+import numpy as np
+
+from rsjax import io
+from rsjax.config import make_config, to_dict
+from rsjax.study.common import differing_fields, git_commit, progress, score_fn
+from rsjax.train import make_train
+
+ROBUSTNESS_ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
+
+
+def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_policies: int, episodes: int,
+                     mus, sigmas, eval_seed: int = 1234, log=print):
+    """Train one (algorithm, seed), evaluate its last ``eval_policies`` policies, write the piece."""
+    from rsjax import checkpoint
+    from rsjax.run import run
+
+    run_dir = os.path.join(work_dir, f"{cfg.algo}_seed{seed}")
+    snap_dir = os.path.join(run_dir, "policies")
+    keep = min(eval_policies, cfg.num_chunks)
+    first_kept = cfg.num_chunks - keep
+    os.makedirs(snap_dir, exist_ok=True)
+
+    def on_chunk(i, ts):
+        if i >= first_kept:
+            leaves = jax.tree_util.tree_leaves(jax.device_get(ts.agent.actor))
+            np.savez(os.path.join(snap_dir, f"chunk{i + 1:05d}.npz"), *leaves)
+
+    resume = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) is not None
+    t0 = time.time()
+    res = run(cfg, run_dir, seed, resume=resume, on_chunk=on_chunk, log=log)
+    train_s = time.time() - t0
+    train = make_train(cfg)
+    treedef = jax.tree_util.tree_structure(res["state"].agent.actor)
+    snaps = []
+    for c in range(first_kept + 1, cfg.num_chunks + 1):
+        with np.load(os.path.join(snap_dir, f"chunk{c:05d}.npz")) as z:
+            snaps.append(jax.tree_util.tree_unflatten(treedef, [z[f"arr_{j}"] for j in range(len(z.files))]))
+    stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *snaps)
+    t1 = time.time()
+    per = np.asarray(score_fn(train.env, train.nets, mus, sigmas, episodes, eval_seed)(stacked))
+    eval_s = time.time() - t1
+    log(f"[{cfg.env} {cfg.algo} seed {seed} eval] {keep} policies x {len(mus)}x{len(sigmas)} grid x "
+        f"{episodes} episodes in {eval_s:.0f}s: grid average {per.mean():.1f}")
+    rows = res["metrics"]
+    curve = {k: [r.get(k) if r.get(k) is None or np.isfinite(r[k]) else None for r in rows]
+             for k in ("env_steps", "episode_return", "critic_loss", "alpha", "q_mean")}
+    piece = {"env": cfg.env, "algo": cfg.algo, "seed": int(seed), "mu": list(mus), "sigma": list(sigmas),
+             "scores": per.mean(axis=(0, 3)).tolist(), "per_policy": per.mean(axis=3).tolist(),
+             "episode_std": per.std(axis=3).mean(axis=0).tolist(),
+             "kept_policies": keep, "kept_chunks": list(range(first_kept + 1, cfg.num_chunks + 1)),
+             "episodes": int(episodes), "eval_seed": int(eval_seed), "curve": curve,
+             "config": to_dict(cfg), "train_wall_s": round(train_s, 1), "eval_wall_s": round(eval_s, 1),
+             "commit": git_commit(), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
+    final = jax.tree_util.tree_leaves(jax.device_get(res["state"].agent.actor))
+    os.makedirs(os.path.dirname(piece_path), exist_ok=True)
+    np.savez_compressed(piece_path.replace(".json", "_actor.npz"), *final)
+    io.write_json(piece_path, piece, indent=None)
+    return piece
+
+
+def robustness(*, env: str, out: str, algos=ROBUSTNESS_ALGOS, seeds=(0, 1, 2), overrides=None,
+               eval_policies: int = 4, episodes: int = 8, grid_mu=None, grid_sigma=None, fixed_mu=None,
+               work_dir=None, force: bool = False, log=print):
+    """Train and evaluate every (algorithm, seed) not yet in ``out``, then aggregate (see module doc).
+
+    ``overrides``: config fields shared by every algorithm (e.g. ``total_steps``);
+    ``beta``/``K`` apply to rs_sac only. Returns the summary dict.
+    """
+    import envs_mjx
+
+    task = envs_mjx.spec(env)
+    mus = [float(m) for m in (grid_mu or task.eval_mu)]
+    sigmas = [float(s) for s in (grid_sigma or task.eval_sigma)]
+    work_dir = work_dir or os.path.join(out, "_runs")
+    overrides = dict(overrides or {})
+    cfgs = {}
+    for algo in algos:
+        kw = dict(overrides, env=env, algo=algo)
+        if algo != "rs_sac":
+            kw.pop("beta", None)
+            kw.pop("K", None)
+        cfgs[algo] = make_config(**kw)
+    todo = [(s, a) for s in seeds for a in algos]
+    say = progress(f"{env} study", log)
+    for n, (seed, algo) in enumerate(todo):
+        path = os.path.join(out, algo, f"seed{seed}.json")
+        if os.path.exists(path) and not force:
+            rec = io.read_json(path)
+            diff = differing_fields(rec["config"], to_dict(cfgs[algo]))
+            diff += [k for k, v in (("mu", mus), ("sigma", sigmas), ("episodes", episodes),
+                                    ("kept_policies", min(eval_policies, cfgs[algo].num_chunks)))
+                     if rec.get(k) != v]
+            if diff:
+                raise ValueError(f"{path} was made with other settings ({', '.join(diff)}); "
+                                 "pass --force to redo it or use another --out")
+            log(f"[study] {algo} seed {seed}: found {path}, not retrained")
+            continue
+        log(f"[study] piece {n + 1}/{len(todo)}: {env} {algo} seed {seed}")
+        robustness_piece(cfgs[algo], seed, path, work_dir, eval_policies=eval_policies, episodes=episodes,
+                         mus=mus, sigmas=sigmas, log=log)
+        say(n + 1, len(todo))
+        summarise_robustness(out, env, algos, seeds, fixed_mu, log=lambda *_: None)
+    return summarise_robustness(out, env, algos, seeds, fixed_mu, log=log)
+
+
+def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=print):
+    """Aggregate the pieces present in ``out`` into summary.json, grid_average.csv and the figures."""
+    from rsjax import plots
+
+    results, missing = {}, []
+    for algo in algos:
+        pieces = []
+        for seed in seeds:
+            path = os.path.join(out, algo, f"seed{seed}.json")
+            if os.path.exists(path):
+                pieces.append(io.read_json(path))
+            else:
+                missing.append(f"{algo} seed {seed}")
+        if pieces:
+            results[algo] = {"seeds": [p["seed"] for p in pieces],
+                             "scores": [p["scores"] for p in pieces],
+                             "env_steps": pieces[0]["curve"]["env_steps"],
+                             "train_return": [[np.nan if v is None else v for v in p["curve"]["episode_return"]]
+                                              for p in pieces],
+                             "train_wall_s": [p["train_wall_s"] for p in pieces],
+                             "piece": pieces[0]}
+    if not results:
+        return {"env": env, "algos": {}, "missing": missing}
+    first = next(iter(results.values()))["piece"]
+    mus, sigmas = first["mu"], first["sigma"]
+    cfg = first["config"]
+    budget = (f"{cfg['total_steps'] // 1000}k steps, {first['kept_policies']} policies x "
+              f"{first['episodes']} episodes per cell")
+    summary = {"env": env, "mu": mus, "sigma": sigmas, "budget": budget,
+               "total_steps": cfg["total_steps"], "kept_policies": first["kept_policies"],
+               "episodes": first["episodes"], "done": [f"{a} seed {s}" for a in results for s in results[a]["seeds"]],
+               "missing": missing, "algos": {}}
+    for algo, d in results.items():
+        sc = np.asarray(d["scores"])                                              # (seeds, mu, sigma)
+        avg = sc.mean(axis=(1, 2))
+        summary["algos"][algo] = {"seeds": d["seeds"], "grid_average_mean": float(avg.mean()),
+                                  "grid_average_std": float(avg.std()),
+                                  "grid_average_per_seed": avg.tolist(), "mean_grid": sc.mean(0).tolist(),
+                                  "train_wall_s": d["train_wall_s"]}
+        plots.heatmap(sc.mean(0), mus, sigmas, os.path.join(out, f"heatmap_{algo}.png"),
+                      title=f"{env} {algo}: mean return, {len(d['seeds'])} seeds ({budget})")
+    io.write_csv(os.path.join(out, "grid_average.csv"),
+                 [[algo, f"{s['grid_average_mean']:.3f}", f"{s['grid_average_std']:.3f}", len(s["seeds"]),
+                   " ".join(f"{v:.2f}" for v in s["grid_average_per_seed"])] for algo, s in summary["algos"].items()],
+                 header=["algo", "grid_average_mean", "grid_average_std", "seeds", "per_seed"])
+    io.write_json(os.path.join(out, "summary.json"), summary)
+    if fixed_mu is None:
+        fixed_mu = sorted({mus[0], min(mus, key=lambda m: abs(m - cfg["mu"])), mus[-1]})
+    fixed_mu = [m for m in fixed_mu if m in mus] or mus[:1]
+    plots.study_figures(results, summary, mus, sigmas, fixed_mu, out, subtitle=f"{env}, {budget}")
+    for algo, s in summary["algos"].items():
+        log(f"[study] {algo}: grid average {s['grid_average_mean']:.1f} +- {s['grid_average_std']:.1f} "
+            f"(std over {len(s['seeds'])} seeds)")
+    if missing:
+        log(f"[study] missing: {', '.join(missing)}")
+    log(f"[study] wrote {out}")
+    return summary
