@@ -36,7 +36,7 @@ def main(argv=None):
     enable_compilation_cache()
     from rsjax import checkpoint
     from rsjax.config import make_config
-    from rsjax.run import TrainingDiverged, load_run_config, run
+    from rsjax.run import Interrupted, TrainingDiverged, load_run_config, run
 
     try:
         if a.checkpoint_every < 1:
@@ -47,11 +47,15 @@ def main(argv=None):
         else:
             cfg, seed = make_config(**config_kwargs(a)), a.seed
             out = a.out or _fresh_dir(f"runs/{cfg.env}-{cfg.algo}-s{seed}")
-        print(f"run folder: {out}")
+        print(f"run folder: {out}", flush=True)
         run(cfg, out, seed=seed, resume=bool(a.resume), checkpoint_every=a.checkpoint_every)
         if a.eval:
             from rsjax.evaluate import evaluate_run
             evaluate_run(out, episodes=a.eval_episodes)
+    except Interrupted as e:
+        import shlex
+        print(f"{e}; resume with: python train.py --resume {shlex.quote(out)}", file=sys.stderr)
+        sys.exit(128 + e.signum)
     except (ValueError, checkpoint.CheckpointError, TrainingDiverged) as e:
         sys.exit(f"error: {e}")
 

@@ -1,4 +1,4 @@
-"""rsjax environments: pure-JAX tasks with the context in the jitted state (spec: envs.md).
+"""rsjax environments: pure-JAX tasks with the context in the jitted state (docs/envs_tasks.md).
 
 ``make(name)`` builds a task by registry name; ``NAMES`` lists them.
 ``spec(name)`` gives a task's static facts (``TaskSpec``: nominal context

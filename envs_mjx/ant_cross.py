@@ -1,4 +1,4 @@
-"""Ant-cross (``ant_cross``; spec: envs.md, Ant-cross). brax's MJX Ant must pass a moving
+"""Ant-cross (``ant_cross``; docs/envs_tasks.md, Ant-cross). brax's MJX Ant must pass a moving
 obstacle and reach a goal.
 
 Geometry (horizontal plane; the Ant's position p = (x, y) is its torso centre,
@@ -25,11 +25,11 @@ as Hopper-acc's distance uses the old lead speed):
       (4 - d_g) + (0.2 v_x + 0.4 |v_y|) - 0.01 * control_cost   if d_o > 0
       -10, and terminate                                         if d_o <= 0
    with control_cost = sum(a^2) over the 8 actions (brax's Ant control cost
-   without its 0.5 weight: the spec's 0.01 is the weight). brax's own Ant
+   without its 0.5 weight: the paper's 0.01 is the weight). brax's own Ant
    reward (forward + healthy bonus - 0.5 ctrl) is not used;
 3. y_{t+1} ~ N(mu, sigma) i.i.d., clipped to [-0.4, 0.4].
 
-Termination: only the contact of step 2, as envs.md lists; brax's Ant health
+Termination: only the contact of step 2, as in the paper's task; brax's Ant health
 check (torso z outside [0.2, 1.0]) is reported in ``info["unhealthy"]`` and
 terminates only with ``terminate_when_unhealthy=True``. The 500-step limit is
 a truncation. Initial state: brax's standard Ant reset (init pose + U(-0.1,

@@ -1,4 +1,4 @@
-"""The environment contract shared by every rsjax task (spec: envs.md, preamble).
+"""The environment contract shared by every rsjax task (docs/envs_tasks.md, introduction).
 
 An environment is a Python object holding only static facts (sizes, the
 physics model, constants) and two pure functions:
@@ -60,10 +60,10 @@ class Env:
       obs_size, action_size: sizes; actions live in [-1, 1]^action_size.
       context_idx: indices of the observation entries that are the context z.
       context_low, context_high: valid bounds of those entries (perturbed
-        contexts are clipped to them, spec section 3).
+        contexts are clipped to them, docs/method.md, E6).
       max_steps: time limit (truncation).
       default_params: the nominal (training) context-process parameters.
-      eval_mu, eval_sigma: the spec's evaluation grid axes.
+      eval_mu, eval_sigma: the task's evaluation grid axes (docs/envs_tasks.md).
       dr_low, dr_high: DR-SAC training range for (mu, sigma).
 
     A subclass declared ``class MyEnv(Env, task_spec=SPEC)`` takes ``context_low``,

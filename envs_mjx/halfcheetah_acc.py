@@ -1,4 +1,4 @@
-"""HalfCheetah-acc (``halfcheetah_acc``; spec: envs.md, HalfCheetah-acc and Hopper-acc).
+"""HalfCheetah-acc (``halfcheetah_acc``; docs/envs_tasks.md, HalfCheetah-acc).
 
 brax's MJX HalfCheetah behind a lead car, through Hopper-acc's two pieces
 unchanged: ``BraxTask`` (brax_utils.py) adapts the brax env and ``LeadCarEnv``

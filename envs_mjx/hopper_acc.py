@@ -1,4 +1,4 @@
-"""Hopper-acc (spec: envs.md): brax's MJX Hopper behind a lead car.
+"""Hopper-acc (docs/envs_tasks.md, Hopper-acc): brax's MJX Hopper behind a lead car.
 
 The physics is brax's ``Hopper`` with ``backend='mjx'``. R is brax's Hopper
 reward (forward velocity + healthy bonus - control cost), u_{t+1} its x

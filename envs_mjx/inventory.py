@@ -1,4 +1,4 @@
-"""Inventory control (``inventory``; spec: envs.md, Inventory control). Pure JAX.
+"""Inventory control (``inventory``; docs/envs_tasks.md, Inventory control). Pure JAX.
 
 One product's warehouse; the context is customer demand. Quantities are in
 normalised units: one unit is one average day of the item's demand
@@ -27,7 +27,7 @@ One step (day t), in this order:
    restock_cost = unit_cost * o_t + fixed_cost * [o_t > 0],
    backlog_cost = backlog * lost.
 
-Constants (envs.md's reading of the paper; all keyword arguments of
+Constants (our reading of the paper's unlabelled table; all keyword arguments of
 ``make_inventory``): price 60, holding 1, unit_cost 0.1, fixed_cost 3,
 backlog 1, lead_time 7, initial stock 20, 100 steps per episode (a truncation:
 there is no termination), max_order 4.
@@ -46,7 +46,7 @@ Context process and the two modes (``InventoryParams``, a pytree of arrays):
   perturb the replayed demand: ``D = min(cap, max(1 + mu, 0) * h * max(0, 1 +
   sigma * eps))``, eps ~ N(0, 1) i.i.d. per day; mu is a relative shift of the
   demand level, sigma a multiplicative day-level noise. mu = sigma = 0 is the
-  pure historical replay of envs.md and the nominal (training) setting.
+  pure historical replay and the nominal (training) setting.
 
 The episode's 103-day demand window is drawn at reset and lives in the state,
 so steps only index it.

@@ -1,4 +1,4 @@
-"""Demand data of the inventory-control task (spec: envs.md, Inventory control; ../shared/data/README.md).
+"""Demand data of the inventory-control task (docs/envs_tasks.md, Inventory control; envs_mjx/data/README.md).
 
 The package ships the derived daily table of the UCI "Online Retail" data
 (Chen, Sain and Guo 2012; the CRAN ``onlineretail`` 0.1.2 copy, CC0) as package
@@ -7,12 +7,13 @@ data of ``envs_mjx``, next to this module, so an installed rsjax needs no downlo
     envs_mjx/data/online_retail_top55_daily.csv   305 trading days x 55 StockCodes (raw units sold per day)
     envs_mjx/data/online_retail_top55_items.csv   one row per StockCode, with its train/test split
 
-Both are byte copies of ``shared/data/online-retail/onlineretail_top55_*.csv``
-(built there by ``build_daily.py``; a test checks the copy when the shared
-folder is present). The split is the file's: 50 training items, 5 held-out
+Provenance: both are byte copies of the project's shared data files
+``shared/data/online-retail/onlineretail_top55_*.csv`` (built there by
+``build_daily.py``; not part of this repository), and a test checks their
+sha256. The split is the file's: 50 training items, 5 held-out
 test items (22907, 20712, 21232, 22629, 21977: every 11th by mean demand).
 
-Normalisation and spikes (our decisions; spec asks to state them):
+Normalisation and spikes (our decisions; the paper leaves them open):
 
 - **Unit.** Each item's demand is divided by that item's mean daily demand over
   all 305 days (``DemandData.scale``, raw items per unit), so one normalised

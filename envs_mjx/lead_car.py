@@ -1,4 +1,4 @@
-"""The lead-car mechanism shared by every "-acc" task (spec: envs.md, HalfCheetah-acc and Hopper-acc).
+"""The lead-car mechanism shared by every "-acc" task (docs/envs_tasks.md, "The lead-car tasks").
 
 The agent follows a lead car. State adds the relative distance d (< 0: behind)
 and the lead car's speed v, the context z = v. One step, in this order:

@@ -33,7 +33,7 @@ class ContextSpec:
 @dataclasses.dataclass(frozen=True)
 class TaskSpec:
     """A task's nominal context process (mu, sigma), DR-SAC range for (mu, sigma),
-    evaluation grid axes and context entries (spec: envs.md)."""
+    evaluation grid axes and context entries (docs/envs_tasks.md)."""
 
     mu: float
     sigma: float
@@ -58,7 +58,7 @@ ANT_CROSS = TaskSpec(
 
 # Inventory: the context is the last 3 demands, the last 3 entries, in [0, cap]. mu = sigma = 0 is the
 # pure historical replay; the evaluation grid (demand level 0.5x to 1.5x; day-level noise) and the
-# DR-SAC range are ours (envs.md gives none for this task).
+# DR-SAC range are ours (the paper gives none for this task).
 INVENTORY = TaskSpec(
     mu=0.0, sigma=0.0, dr_low=(-0.25, 0.0), dr_high=(0.25, 0.5),
     eval_mu=(-0.5, -0.25, 0.0, 0.25, 0.5), eval_sigma=(0.0, 0.25, 0.5, 1.0),

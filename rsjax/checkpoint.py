@@ -1,32 +1,46 @@
 """Checkpoints of the FULL train state with orbax (params, target params, alpha,
-optimiser states, replay buffer, env states, RNG keys, counters).
+optimiser states, replay buffer, env states, RNG keys, counters); docs/reliability.md.
 
-Each checkpoint step holds two items: ``state`` (the TrainState pytree) and
-``meta`` (JSON: the config, the seed, a fingerprint). Restoring checks the
-meta against the config being resumed first, so a checkpoint of another config
-fails with the differing fields named; orbax then restores into the shapes of
-a freshly built state, so a truncated or corrupted checkpoint fails loudly as
-``CheckpointError`` instead of loading something wrong.
+A checkpoint is ``DIR/<chunk>/`` with two orbax items, ``state`` (the
+TrainState's leaves) and ``meta`` (JSON: config, seed, fingerprint, env step,
+state layout), and our own ``rsjax_manifest.json`` listing the size and
+SHA-256 of every file, written last. So:
+
+- a save interrupted at any point (kill -9) leaves no manifest: that chunk is
+  not a checkpoint, and ``latest_step``/``restore`` use the previous one;
+- a truncated, garbled or deleted file is found by the manifest before orbax
+  reads anything, and reported in one line naming the file;
+- ``restore`` falls back from the newest checkpoint to the newest intact one
+  and says which it skipped and why (``meta["skipped"]``); a checkpoint of
+  another configuration or seed is refused outright, naming the differences.
 
 The state is stored as its flat list of leaves (orbax refuses zero-size arrays,
-which MJX states contain, so those are rebuilt from the template), with the
-tree structure's description in the meta to catch a layout change.
+which MJX states contain, so those are rebuilt from the template), with a hash
+of the tree's key paths, shapes and dtypes in the meta to catch a layout change.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import sys
 
 import jax
 import numpy as np
-import orbax.checkpoint as ocp
 
+from rsjax import io
 from rsjax.config import Config, to_dict
+
+MANIFEST = "rsjax_manifest.json"
 
 
 class CheckpointError(RuntimeError):
     """A checkpoint that is missing, corrupt, or from another configuration."""
+
+
+class _Unreadable(Exception):
+    """One checkpoint step cannot be used (the message says why); an older one may be."""
 
 
 def fingerprint(cfg: Config, seed: int) -> str:
@@ -34,11 +48,26 @@ def fingerprint(cfg: Config, seed: int) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def _manager(directory: str, max_to_keep: int = 2) -> ocp.CheckpointManager:
+@contextlib.contextmanager
+def _quiet_orbax():
+    """Keep orbax/TensorStore's asyncio leftovers ("Exception ignored in <coroutine ...>") off the
+    terminal while it runs: errors still raise; only unraisable-exception reports are dropped."""
+    import logging
+    hook, level = sys.unraisablehook, logging.getLogger("absl").level
+    sys.unraisablehook = lambda *_: None
+    logging.getLogger("absl").setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        sys.unraisablehook = hook
+        logging.getLogger("absl").setLevel(level)
+
+
+def _manager(directory: str, max_to_keep: int = 2):
+    import orbax.checkpoint as ocp
     opts = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True,
                                         enable_async_checkpointing=False)
-    return ocp.CheckpointManager(os.path.abspath(directory), options=opts,
-                                 item_names=("state", "meta"))
+    return ocp.CheckpointManager(os.path.abspath(directory), options=opts, item_names=("state", "meta"))
 
 
 def _layout(leaves_with_paths) -> str:
@@ -54,66 +83,131 @@ def _flat(state):
     return payload, leaves, treedef
 
 
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _files(step_dir: str):
+    for root, _, files in os.walk(step_dir):
+        for fn in files:
+            if fn != MANIFEST:
+                p = os.path.join(root, fn)
+                yield os.path.relpath(p, step_dir), p
+
+
 def save(directory: str, step: int, state, cfg: Config, seed: int) -> None:
+    """Write checkpoint ``step`` (the chunk count); the manifest last, so it exists only when
+    everything before it was written."""
+    import shutil
+
+    import orbax.checkpoint as ocp
+    step_dir = os.path.join(directory, str(step))
+    if os.path.isdir(step_dir):          # a save killed before its manifest, or a damaged older one: replaced
+        shutil.rmtree(step_dir)
     payload, leaves, treedef = _flat(state)
     meta = {"config": to_dict(cfg), "seed": int(seed), "fingerprint": fingerprint(cfg, seed),
-            "step": int(step), "num_leaves": len(leaves),
-            "layout": _layout(jax.tree_util.tree_leaves_with_path(state))}
-    with _manager(directory) as mgr:
+            "step": int(step), "env_steps": int(jax.device_get(getattr(state, "env_steps", -1))),
+            "num_leaves": len(leaves), "layout": _layout(jax.tree_util.tree_leaves_with_path(state))}
+    with _quiet_orbax(), _manager(directory) as mgr:
         mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(payload),
                                                meta=ocp.args.JsonSave(meta)))
         mgr.wait_until_finished()
+    files = {rel: {"size": os.path.getsize(p), "sha256": _sha256(p)} for rel, p in _files(step_dir)}
+    io.write_json(os.path.join(step_dir, MANIFEST), {"step": int(step), "env_steps": meta["env_steps"],
+                                                      "files": files})
+
+
+def steps(directory: str):
+    """The complete checkpoints (those with a manifest), oldest first."""
+    if not os.path.isdir(directory):
+        return []
+    return sorted(int(d) for d in os.listdir(directory)
+                  if d.isdigit() and os.path.exists(os.path.join(directory, d, MANIFEST)))
 
 
 def latest_step(directory: str):
-    if not os.path.isdir(directory):
-        return None
-    with _manager(directory) as mgr:
-        return mgr.latest_step()
+    s = steps(directory)
+    return s[-1] if s else None
 
 
-def restore(directory: str, template, cfg: Config, seed: int, step: int | None = None):
-    """Restore the state saved at ``step`` (default: latest) into the shapes of ``template``.
+def _verify(step_dir: str) -> dict:
+    """The manifest, after checking every file it lists; _Unreadable naming the first bad file."""
+    try:
+        manifest = io.read_json(os.path.join(step_dir, MANIFEST))
+        listed = manifest["files"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise _Unreadable(f"{os.path.join(step_dir, MANIFEST)} is corrupt ({e})") from None
+    for rel, want in listed.items():
+        p = os.path.join(step_dir, rel)
+        if not os.path.exists(p):
+            raise _Unreadable(f"{p} is missing")
+        size = os.path.getsize(p)
+        if size != want["size"]:
+            raise _Unreadable(f"{p} is truncated or corrupt ({size} bytes, {want['size']} written)")
+        if _sha256(p) != want["sha256"]:
+            raise _Unreadable(f"{p} is corrupt (its bytes differ from those written)")
+    return manifest
 
-    Returns (state, meta). Raises CheckpointError naming the problem.
-    """
-    if not os.path.isdir(directory):
-        raise CheckpointError(f"no checkpoint directory at {directory}")
-    with _manager(directory) as mgr:
-        step = mgr.latest_step() if step is None else step
-        if step is None:
-            raise CheckpointError(f"no checkpoint found in {directory}")
-        try:
-            meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
-        except Exception as e:  # noqa: BLE001
-            raise CheckpointError(f"checkpoint {directory} step {step}: metadata unreadable "
-                                  f"(corrupt or not an rsjax checkpoint): {e}") from e
-        want = {"config": to_dict(cfg), "seed": int(seed)}
-        if meta.get("fingerprint") != fingerprint(cfg, seed):
-            diffs = [f"{k}: checkpoint={meta.get('config', {}).get(k)!r} vs now={v!r}"
-                     for k, v in want["config"].items() if meta.get("config", {}).get(k) != v]
-            if meta.get("seed") != want["seed"]:
-                diffs.append(f"seed: checkpoint={meta.get('seed')!r} vs now={want['seed']!r}")
-            raise CheckpointError(f"checkpoint {directory} step {step} was written by another "
-                                  f"configuration: {'; '.join(diffs) or 'fingerprint differs'}")
-        t_payload, t_leaves, treedef = _flat(template)
-        if meta.get("layout") != _layout(jax.tree_util.tree_leaves_with_path(template)):
-            raise CheckpointError(f"checkpoint {directory} step {step}: the train-state layout differs "
-                                  "from this version of rsjax's (written by another version?)")
-        abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, t_payload)
-        try:
-            payload = mgr.restore(step, args=ocp.args.Composite(
-                state=ocp.args.StandardRestore(abstract)))["state"]
-        except Exception as e:  # noqa: BLE001
-            raise CheckpointError(f"checkpoint {directory} step {step}: state unreadable "
-                                  f"(corrupt or truncated): {type(e).__name__}: {e}") from e
-        leaves = [payload[f"leaf{i:05d}"] if f"leaf{i:05d}" in payload else np.zeros(t.shape, t.dtype)
-                  for i, t in enumerate(t_leaves)]
-        state = jax.tree_util.tree_unflatten(treedef, leaves)
+
+def _restore_step(mgr, directory, step, template, cfg, seed):
+    import orbax.checkpoint as ocp
+    step_dir = os.path.join(directory, str(step))
+    _verify(step_dir)
+    try:
+        meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+    except Exception as e:  # noqa: BLE001
+        raise _Unreadable(f"{step_dir}/meta is unreadable ({type(e).__name__})") from None
+    if meta.get("fingerprint") != fingerprint(cfg, seed):
+        now = to_dict(cfg)
+        diffs = [f"{k}: checkpoint={meta.get('config', {}).get(k)!r} vs now={v!r}"
+                 for k, v in now.items() if meta.get("config", {}).get(k) != v]
+        if meta.get("seed") != int(seed):
+            diffs.append(f"seed: checkpoint={meta.get('seed')!r} vs now={int(seed)!r}")
+        raise CheckpointError(f"checkpoint {step_dir} was written by another configuration: "
+                              f"{'; '.join(diffs) or 'fingerprint differs'}")
+    t_payload, t_leaves, treedef = _flat(template)
+    if meta.get("layout") != _layout(jax.tree_util.tree_leaves_with_path(template)):
+        raise CheckpointError(f"checkpoint {step_dir}: the train-state layout differs from this version "
+                              "of rsjax's (written by another version?)")
+    abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, t_payload)
+    try:
+        payload = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))["state"]
+    except Exception as e:  # noqa: BLE001
+        raise _Unreadable(f"{step_dir}/state is unreadable ({type(e).__name__})") from None
+    leaves = [payload[f"leaf{i:05d}"] if f"leaf{i:05d}" in payload else np.zeros(t.shape, t.dtype)
+              for i, t in enumerate(t_leaves)]
+    state = jax.tree_util.tree_unflatten(treedef, leaves)
     bad = [p for p, leaf in jax.tree_util.tree_leaves_with_path(state)
            if np.issubdtype(np.asarray(leaf).dtype, np.floating) and not np.all(np.isfinite(np.asarray(leaf)))
            and "buffer" not in jax.tree_util.keystr(p)]
     if bad:
-        raise CheckpointError(f"checkpoint {directory} step {step} holds non-finite values at "
-                              f"{jax.tree_util.keystr(bad[0])}")
+        raise _Unreadable(f"{step_dir} holds non-finite values at {jax.tree_util.keystr(bad[0])}")
     return state, meta
+
+
+def restore(directory: str, template, cfg: Config, seed: int, step: int | None = None):
+    """Restore checkpoint ``step`` (default: the newest intact one) into the shapes of ``template``.
+
+    Returns (state, meta); ``meta["skipped"]`` lists the newer checkpoints passed over, each
+    "<step dir>: <why>". Raises CheckpointError in one line naming the problem.
+    """
+    if not os.path.isdir(directory):
+        raise CheckpointError(f"no checkpoint directory at {directory}")
+    candidates = [step] if step is not None else steps(directory)[::-1]
+    if not candidates:
+        raise CheckpointError(f"no checkpoint found in {directory}")
+    skipped = []
+    with _quiet_orbax(), _manager(directory) as mgr:
+        for s in candidates:
+            try:
+                state, meta = _restore_step(mgr, directory, s, template, cfg, seed)
+            except _Unreadable as e:
+                skipped.append(str(e))
+                continue
+            meta["skipped"] = skipped
+            return state, meta
+    raise CheckpointError(f"no intact checkpoint in {directory}: " + "; ".join(skipped))

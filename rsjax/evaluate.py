@@ -1,4 +1,4 @@
-"""Robustness evaluation over a grid of context processes (mu, sigma) (spec: experiments.md item 2).
+"""Robustness evaluation over a grid of context processes (mu, sigma) (docs/method.md, Experiments, item 2).
 
 ``evaluate_grid`` runs ``episodes`` full episodes (no auto-reset: rewards after
 the end of an episode are masked) for every (mu, sigma) of the grid, all
@@ -39,7 +39,7 @@ def evaluate_grid(env, nets, actor_params, key, mus, sigmas, episodes: int = 8):
     return jax.vmap(per_sigma, in_axes=(0, None, None))(mus, sigmas, keys)
 
 
-def write_results(returns, mus, sigmas, out_dir, title=""):
+def write_results(returns, mus, sigmas, out_dir, title="", train_context=None):
     from rsjax import plots
 
     os.makedirs(out_dir, exist_ok=True)
@@ -53,7 +53,8 @@ def write_results(returns, mus, sigmas, out_dir, title=""):
                "mean_return": mean.tolist(), "std_return": std.tolist(),
                "grid_average": float(mean.mean()), "episodes": int(returns.shape[-1])}
     io.write_json(os.path.join(out_dir, "robustness.json"), summary)
-    plots.heatmap(mean, mus, sigmas, os.path.join(out_dir, "heatmap.png"), title=title)
+    plots.heatmap(mean, mus, sigmas, os.path.join(out_dir, "heatmap.png"), title=title,
+                  train_context=train_context)
     return summary
 
 
@@ -73,13 +74,16 @@ def evaluate_run(run_dir: str, episodes: int = 8, mus=None, sigmas=None, seed: i
         raise ValueError(f"sigma values must be >= 0, got {sigmas}")
     template = jax.eval_shape(train.init, jax.random.PRNGKey(train_seed))
     ts, meta = checkpoint.restore(os.path.join(run_dir, "checkpoints"), template, cfg, train_seed)
+    for why in meta["skipped"]:
+        log(f"warning: skipped a damaged checkpoint: {why}")
     t0 = time.time()
     fn = jax.jit(lambda p, k: evaluate_grid(env, train.nets, p, k, mus, sigmas, episodes))
     returns = jax.device_get(fn(ts.agent.actor, jax.random.PRNGKey(seed)))
     log(f"evaluated {len(mus)}x{len(sigmas)} grid x {episodes} episodes in {time.time() - t0:.1f}s "
-        f"(checkpoint step {meta['step']})")
+        f"(the policy at env step {int(ts.env_steps)})")
     summary = write_results(returns, mus, sigmas, os.path.join(run_dir, "eval"),
-                            title=f"{cfg.env} {cfg.algo}: mean return")
+                            title=f"{cfg.env} {cfg.algo} after {int(ts.env_steps):,} env steps: mean return "
+                                  f"of {episodes} episodes per cell", train_context=(cfg.mu, cfg.sigma))
     log(f"grid average return {summary['grid_average']:.2f}; wrote {os.path.join(run_dir, 'eval')}")
     return summary
 
@@ -96,7 +100,7 @@ def main(argv=None):
     enable_compilation_cache()
     try:
         evaluate_run(a.run_dir, a.episodes, a.mu, a.sigma, a.seed)
-    except (ValueError, RuntimeError) as e:
+    except (ValueError, RuntimeError, FileNotFoundError) as e:
         sys.exit(f"error: {e}")
 
 

@@ -1,5 +1,5 @@
-"""Inventory control: the base-stock reference policy and per-item evaluation (spec: envs.md,
-Inventory control; experiments.md item 4).
+"""Inventory control: the base-stock reference policy and per-item evaluation (docs/envs_tasks.md,
+Inventory control; docs/method.md, Experiments, item 4).
 
 Evaluation replays fixed demand windows (``InventoryEnv.test_params`` /
 ``train_params``: every item's days 3-102, 103-202, 203-302) with no noise; all
@@ -116,6 +116,8 @@ def evaluate_run(run_dir: str, log=print):
     env = train.env
     template = jax.eval_shape(train.init, jax.random.PRNGKey(seed))
     ts, meta = checkpoint.restore(os.path.join(run_dir, "checkpoints"), template, cfg, seed)
+    for why in meta["skipped"]:
+        log(f"warning: skipped a damaged checkpoint: {why}")
     actor = ts.agent.actor
     res = evaluate_policy(env, lambda obs: train.nets.deterministic(actor, obs))
     base = baseline_report(env, log=log)
@@ -124,7 +126,7 @@ def evaluate_run(run_dir: str, log=print):
     io.write_csv(os.path.join(out_dir, "items.csv"),
                  [{"split": split, **r} for split in ("test", "train") for r in res[split][0]],
                  header=["split", "item", "start", "ret", "normalised_return", "fill_rate", "mean_order"])
-    summary = dict(checkpoint_step=meta["step"], policy={s: res[s][1] for s in res}, base_stock=base)
+    summary = dict(env_steps=int(ts.env_steps), policy={s: res[s][1] for s in res}, base_stock=base)
     io.write_json(os.path.join(out_dir, "items.json"), summary)
     for split in ("train", "test"):
         s = res[split][1]

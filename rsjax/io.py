@@ -68,7 +68,7 @@ def read_json(path: str):
         with open(path) as f:
             return json.load(f)
     except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: not valid JSON ({e.msg} at line {e.lineno} column {e.colno}); "
+        raise ValueError(f"{path}: not valid JSON ({e.msg}: line {e.lineno} column {e.colno}); "
                          "the file is corrupt") from None
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not valid JSON (not UTF-8 text); the file is corrupt") from None

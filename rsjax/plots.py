@@ -9,33 +9,54 @@ import numpy as np  # noqa: E402
 
 
 def learning_curve(rows, path, title=""):
+    """Training return, critic loss, alpha and mean Q against env steps (one panel each)."""
     steps = np.array([r["env_steps"] for r in rows])
-    ret = np.array([r["episode_return"] for r in rows], dtype=float)
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(steps, ret, marker="o", ms=3)
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("training episode return")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
+    panels = (("episode_return", "training episode return"), ("critic_loss", "critic loss"),
+              ("alpha", "entropy temperature alpha"), ("q_mean", "mean Q"))
+    fig, axes = plt.subplots(2, 2, figsize=(9, 5.5), sharex=True)
+    for ax, (key, label) in zip(axes.flat, panels):
+        y = np.array([r.get(key) for r in rows], dtype=float)
+        ax.plot(steps, y, marker="o", ms=2.5)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        if key in ("critic_loss", "alpha") and np.all(y[np.isfinite(y)] > 0):
+            ax.set_yscale("log")
+    for ax in axes[1]:
+        ax.set_xlabel("env steps")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def heatmap(values, mus, sigmas, path, title=""):
-    """values: (len(mus), len(sigmas)) mean returns."""
-    values = np.asarray(values)
-    fig, ax = plt.subplots(figsize=(1.1 * len(sigmas) + 2.5, 0.6 * len(mus) + 2))
+def heatmap(values, mus, sigmas, path, title="", train_context=None):
+    """values: (len(mus), len(sigmas)) mean returns; ``train_context`` = (mu, sigma) of training,
+    outlined when it is a grid cell and otherwise marked between cells."""
+    values = np.asarray(values, dtype=float)
+    fig, ax = plt.subplots(figsize=(1.15 * len(sigmas) + 2.8, 0.6 * len(mus) + 2.2))
     im = ax.imshow(values, origin="lower", cmap="viridis", aspect="auto")
     ax.set_xticks(range(len(sigmas)), [f"{s:g}" for s in sigmas])
     ax.set_yticks(range(len(mus)), [f"{m:g}" for m in mus])
     ax.set_xlabel("sigma")
     ax.set_ylabel("mu")
+    finite = values[np.isfinite(values)]
+    mid = (finite.min() + finite.max()) / 2 if finite.size else 0.0
     for i in range(values.shape[0]):
         for j in range(values.shape[1]):
-            ax.text(j, i, f"{values[i, j]:.0f}", ha="center", va="center", color="w", fontsize=8)
+            ax.text(j, i, f"{values[i, j]:.0f}", ha="center", va="center", fontsize=8,
+                    color="black" if values[i, j] > mid else "white")       # readable on light and dark
+    if train_context is not None:
+        mu0, sig0 = train_context
+        y = np.interp(mu0, mus, np.arange(len(mus))) if min(mus) <= mu0 <= max(mus) else None
+        x = np.interp(sig0, sigmas, np.arange(len(sigmas))) if min(sigmas) <= sig0 <= max(sigmas) else None
+        if x is not None and y is not None:
+            ax.add_patch(plt.Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, ec="red", lw=2,
+                                       label=f"training context (mu {mu0:g}, sigma {sig0:g})"))
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), fontsize=8, frameon=False)
+        else:
+            ax.set_xlabel(f"sigma  (training context mu {mu0:g}, sigma {sig0:g}: outside the grid)")
     fig.colorbar(im, ax=ax, label="mean episode return")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

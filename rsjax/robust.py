@@ -1,4 +1,4 @@
-"""The robust situational part of RS-SAC (spec rs-mdp.md sections 3-4, E5-E7).
+"""The robust situational part of RS-SAC (docs/method.md, E5-E7).
 
 ``rs_target`` is the whole RS-SAC critic target in one function; the rest are
 its two pieces: the K perturbed next contexts and the stable softmin.

@@ -1,28 +1,33 @@
-"""The thin host-side shell around ``make_train``: one run folder per training run.
+"""The thin host-side shell around ``make_train``: one run folder per training run
+(docs/reliability.md for what survives which fault).
 
-``run(cfg, out_dir, seed)`` executes ``train.init`` once and ``train.run_chunk``
+``run(cfg, out_dir, seed)`` executes ``trainer.init`` once and ``trainer.run_chunk``
 repeatedly (both jitted; one compile each), and between chunks prints a
 progress line, appends to ``metrics.jsonl`` (flushed every chunk), checks the
 losses for NaN/inf and writes orbax checkpoints of the full train state. A run
 folder holds::
 
-    config.json          the config and seed (resume reads it)
-    metrics.jsonl        one line per chunk
-    learning_curve.png   episode return against env steps
+    config.json          the config, the seed, the replay capacity allocated
+    metrics.jsonl        one line per chunk (strict JSON)
+    learning_curve.png   return, critic loss, alpha and mean Q against env steps
     checkpoints/         orbax checkpoints (latest two kept)
 
-``run(..., resume=True)`` continues from the latest checkpoint; because the
-chunk function and the restored state are identical, the resumed run equals
-the uninterrupted one.
+``run(..., resume=True)`` continues from the newest intact checkpoint; because
+the chunk function and the restored state are identical, the resumed run
+equals the uninterrupted one. SIGINT and SIGTERM end a run at the end of the
+running chunk with a checkpoint (``Interrupted``); a second signal aborts at once.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import signal
 import time
 
 import jax
+
 from rsjax import checkpoint, io, plots
 from rsjax.config import Config, from_dict, to_dict
 from rsjax.train import make_train
@@ -30,6 +35,14 @@ from rsjax.train import make_train
 
 class TrainingDiverged(FloatingPointError):
     """A loss became NaN or infinite; the last good checkpoint is kept."""
+
+
+class Interrupted(Exception):
+    """SIGINT/SIGTERM: the state at the end of the running chunk was checkpointed."""
+
+    def __init__(self, message, signum, env_steps):
+        super().__init__(message)
+        self.signum, self.env_steps = signum, env_steps
 
 
 def _fmt_time(s: float) -> str:
@@ -50,17 +63,48 @@ def load_run_config(out_dir: str):
         raise ValueError(f"{path}: not an rsjax run config ({e})") from None
 
 
-def _read_metrics(path: str, upto_chunk: int):
+def _read_metrics(path: str, upto_chunk: int, log):
+    """The rows of chunks <= upto_chunk; a corrupt line is dropped with one warning."""
     rows = []
     if os.path.exists(path):
-        with open(path) as f:
-            for line in f:
+        with open(path, errors="replace") as f:
+            for n, line in enumerate(f, 1):
                 line = line.strip()
-                if line:
+                if not line:
+                    continue
+                try:
                     row = json.loads(line)
-                    if row["chunk"] <= upto_chunk:
-                        rows.append(row)
+                    keep = row["chunk"] <= upto_chunk
+                except (ValueError, KeyError, TypeError):
+                    log(f"warning: {path} line {n} is corrupt; dropped (the checkpoint is intact)")
+                    continue
+                if keep:
+                    rows.append(row)
     return rows
+
+
+@contextlib.contextmanager
+def _stop_on_signals():
+    """While training: the first SIGINT/SIGTERM sets ``flag['signum']`` (the loop stops after the
+    running chunk); the handlers then revert to the default, so a second signal aborts at once."""
+    flag = {"signum": None}
+    previous = {}
+
+    def handler(signum, _frame):
+        flag["signum"] = signum
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+    try:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            previous[s] = signal.signal(s, handler)
+    except ValueError:            # not the main thread: no handlers, nothing to catch
+        previous.clear()
+    try:
+        yield flag
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
@@ -71,22 +115,30 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
     ``stop_after_chunks`` stops early after that many chunks in this call (as an
     interruption would; the state is checkpointed), for tests and time-boxed jobs.
     ``on_chunk(i, state)``, if given, is called on the host after chunk i (from 0)
-    and before its checkpoint, e.g. to keep policy snapshots.
+    and before its checkpoint, e.g. to keep policy snapshots. Raises ``Interrupted``
+    after a checkpoint when SIGINT/SIGTERM arrived.
     """
+    say = (lambda *_: None) if quiet else log
     os.makedirs(out_dir, exist_ok=True)
     ckpt_dir = os.path.join(out_dir, "checkpoints")
     metrics_path = os.path.join(out_dir, "metrics.jsonl")
     train = make_train(cfg)
     init = jax.jit(train.init)
     chunk_fn = jax.jit(train.run_chunk, donate_argnums=0)
+    steps_per_chunk = cfg.chunk_iters * cfg.num_envs
     t0 = time.time()
     if resume:
         template = jax.eval_shape(init, jax.random.PRNGKey(seed))
         ts, meta = checkpoint.restore(ckpt_dir, template, cfg, seed)
+        for why in meta["skipped"]:
+            log(f"warning: skipped a damaged checkpoint: {why}")
         start = int(ts.chunk)
-        rows = _read_metrics(metrics_path, start)
-        if not quiet:
-            log(f"resumed {out_dir} at chunk {start}/{cfg.num_chunks} (env step {int(ts.env_steps)})")
+        rows = _read_metrics(metrics_path, start, log)
+        if start >= cfg.num_chunks:
+            say(f"{out_dir} is complete: env step {int(ts.env_steps)}/{cfg.total_steps}; nothing to resume")
+        else:
+            say(f"resumed {out_dir} at env step {int(ts.env_steps)}/{cfg.total_steps} "
+                f"(chunk {start}/{cfg.num_chunks})")
     else:
         if checkpoint.latest_step(ckpt_dir) is not None:
             raise checkpoint.CheckpointError(
@@ -95,10 +147,8 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
                       {"config": to_dict(cfg), "seed": int(seed), "buffer_capacity": train.capacity})
         ts = init(jax.random.PRNGKey(seed))
         start, rows = 0, []
-        if not quiet:
-            log(f"[{cfg.env} {cfg.algo}] compiled init and ran {cfg.prefill_iters * cfg.num_envs} "
-                f"random steps in {time.time() - t0:.1f}s; {cfg.num_chunks} chunks of "
-                f"{cfg.chunk_iters * cfg.num_envs} steps follow")
+        say(f"[{cfg.env} {cfg.algo}] compiled init and ran {cfg.prefill_iters * cfg.num_envs} "
+            f"random steps in {time.time() - t0:.1f}s; {cfg.num_chunks} chunks of {steps_per_chunk} steps follow")
     with open(metrics_path, "w") as f:
         for r in rows:
             f.write(io.dumps_line(r) + "\n")
@@ -106,44 +156,50 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
     done_here = 0
     t_loop = time.time()
     steps_at_loop = None
-    for i in range(start, cfg.num_chunks):
-        t_c = time.time()
-        ts, m = chunk_fn(ts)
-        m = {k: float(v) for k, v in jax.device_get(m).items()}
-        now = time.time()
-        m.update(chunk=i + 1, wall_s=now - t0, chunk_s=now - t_c)
-        if steps_at_loop is None:            # first chunk includes compile time
-            steps_at_loop, t_loop = m["env_steps"], now
-            sps = (cfg.chunk_iters * cfg.num_envs) / (now - t_c)
-        else:
-            sps = (m["env_steps"] - steps_at_loop) / max(now - t_loop, 1e-9)
-        m["steps_per_s"] = sps
-        with open(metrics_path, "a") as f:
-            f.write(io.dumps_line(m) + "\n")
-        rows.append(m)
-        if on_chunk is not None:
-            on_chunk(i, ts)
-        bad = [k for k in ("critic_loss", "actor_loss", "alpha", "q_mean") if not math.isfinite(m[k])]
-        if bad:
-            last = checkpoint.latest_step(ckpt_dir)
-            raise TrainingDiverged(
-                f"non-finite {', '.join(bad)} in chunk {i + 1} (env step {int(m['env_steps'])}): "
-                + ", ".join(f"{k}={m[k]}" for k in bad)
-                + (f"; last good checkpoint: {ckpt_dir} step {last}" if last is not None else "")
-                + ". Try a lower learning rate or a larger tau.")
-        if not quiet:
+    with _stop_on_signals() as flag:
+        for i in range(start, cfg.num_chunks):
+            t_c = time.time()
+            ts, m = chunk_fn(ts)
+            m = {k: float(v) for k, v in jax.device_get(m).items()}
+            now = time.time()
+            m.update(chunk=i + 1, wall_s=now - t0, chunk_s=now - t_c)
+            if steps_at_loop is None:            # first chunk includes compile time
+                steps_at_loop, t_loop = m["env_steps"], now
+                sps = steps_per_chunk / (now - t_c)
+            else:
+                sps = (m["env_steps"] - steps_at_loop) / max(now - t_loop, 1e-9)
+            m["steps_per_s"] = sps
+            with open(metrics_path, "a") as f:
+                f.write(io.dumps_line(m) + "\n")
+            rows.append(m)
+            if on_chunk is not None:
+                on_chunk(i, ts)
+            bad = [k for k in ("critic_loss", "actor_loss", "alpha", "q_mean") if not math.isfinite(m[k])]
+            if bad:
+                last = checkpoint.latest_step(ckpt_dir)
+                raise TrainingDiverged(
+                    f"non-finite {', '.join(bad)} in the chunk ending at env step {int(m['env_steps'])}: "
+                    + ", ".join(f"{k}={m[k]}" for k in bad)
+                    + (f"; last good checkpoint: {ckpt_dir}/{last} (env step "
+                       f"{cfg.prefill_iters * cfg.num_envs + last * steps_per_chunk})" if last is not None else "")
+                    + ". Try a lower learning rate or a larger tau.")
             eta = (cfg.total_steps - m["env_steps"]) / max(sps, 1e-9)
-            log(f"[{cfg.env} {cfg.algo}] step {int(m['env_steps'])}/{cfg.total_steps} "
+            ret = m["episode_return"]
+            say(f"[{cfg.env} {cfg.algo}] step {int(m['env_steps'])}/{cfg.total_steps} "
                 f"({100 * m['env_steps'] / cfg.total_steps:3.0f}%) | {sps:6.1f} steps/s | ETA {_fmt_time(eta)} "
-                f"| return {m['episode_return']:8.2f} ({int(m['episodes'])} ep) | critic {m['critic_loss']:.3g} "
+                f"| return {ret:8.2f} ({int(m['episodes'])} ep) | critic {m['critic_loss']:.3g} "
                 f"| actor {m['actor_loss']:.3g} | alpha {m['alpha']:.3g}")
-        done_here += 1
-        last_chunk = i + 1 == cfg.num_chunks
-        stopping = stop_after_chunks is not None and done_here >= stop_after_chunks
-        if last_chunk or stopping or (i + 1) % checkpoint_every == 0:
-            checkpoint.save(ckpt_dir, i + 1, ts, cfg, seed)
-        if stopping:
-            break
+            done_here += 1
+            last_chunk = i + 1 == cfg.num_chunks
+            stopping = stop_after_chunks is not None and done_here >= stop_after_chunks
+            if last_chunk or stopping or flag["signum"] is not None or (i + 1) % checkpoint_every == 0:
+                checkpoint.save(ckpt_dir, i + 1, ts, cfg, seed)
+            if flag["signum"] is not None and not last_chunk:
+                name = signal.Signals(flag["signum"]).name
+                raise Interrupted(f"{name}: stopped at env step {int(m['env_steps'])}/{cfg.total_steps}, "
+                                  f"checkpoint saved in {ckpt_dir}", flag["signum"], int(m["env_steps"]))
+            if stopping:
+                break
     if rows:
         plots.learning_curve(rows, os.path.join(out_dir, "learning_curve.png"),
                              title=f"{cfg.env} {cfg.algo} (seed {seed})")

@@ -1,4 +1,4 @@
-"""A population of runs as ONE vmapped computation (spec: experiments.md item 5).
+"""A population of runs as ONE vmapped computation (docs/method.md, Experiments, item 5).
 
 ``population(base, grid, seeds)`` builds the cartesian product of tunable
 values (beta, c, tau, learning rates, ...) and seeds; ``run_sweep`` stacks the

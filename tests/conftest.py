@@ -1,11 +1,15 @@
-"""Shared fixtures: persistent compilation cache and small, once-compiled configs."""
+"""Shared fixtures: persistent compilation cache, small once-compiled configs, tasks built once.
+
+Shared helper functions live in helpers.py (``from helpers import ...`` in a test module)."""
+import functools
 import os
 
 os.environ.setdefault("XLA_FLAGS", "")
-import jax  # noqa: E402
 import pytest  # noqa: E402
 
 from rsjax.utils import enable_compilation_cache  # noqa: E402
+
+from helpers import Task  # noqa: E402
 
 enable_compilation_cache()
 
@@ -20,12 +24,8 @@ def small_kwargs():
 
 
 @pytest.fixture(scope="session")
-def hopper_env():
-    import envs_mjx
-    return envs_mjx.make("hopper_acc")
-
-
-@pytest.fixture(scope="session")
-def hopper_fns(hopper_env):
-    """reset and step of Hopper-acc, jitted once for the whole session."""
-    return jax.jit(hopper_env.reset), jax.jit(hopper_env.step)
+def task():
+    """``task(name)``: the task ``name`` as a ``helpers.Task`` (``.env``, ``.reset``, ``.step``,
+    ``.first_state()``), built and jitted once for the whole session; its reset and step each
+    compile once (a call that would compile again fails)."""
+    return functools.cache(Task.build)

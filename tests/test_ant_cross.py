@@ -1,12 +1,12 @@
-"""Ant-cross (envs.md): reward branches, termination, the obstacle's context process, initial
-state and observation layout. One jitted reset and one jitted step for the module."""
+"""Ant-cross (docs/envs_tasks.md, Ant-cross): reward branches, termination, the obstacle's context process, initial
+state and observation layout. The pure rules run without MJX; the rest (marked mjx) share one
+jitted reset and one jitted step (conftest's `task`), each compiled once."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.stats import norm
 
-import envs_mjx
 from envs_mjx.ant_cross import (AGENT_RADIUS, ant_cross_reward, goal_distance, obstacle_distance,
                                 sample_obstacle_y, termination)
 from envs_mjx.base import ContextParams
@@ -15,18 +15,8 @@ A = jnp.full(8, 0.2, jnp.float32)        # one action for every step call (not w
 
 
 @pytest.fixture(scope="module")
-def env():
-    return envs_mjx.make("ant_cross")
-
-
-@pytest.fixture(scope="module")
-def fns(env):
-    return jax.jit(env.reset), jax.jit(env.step)
-
-
-@pytest.fixture(scope="module")
-def s0(env, fns):
-    return fns[0](jax.random.PRNGKey(0), env.default_params)
+def ant(task):
+    return task("ant_cross")
 
 
 def _with_qpos(s, **idx_values):
@@ -84,9 +74,11 @@ def test_context_process_and_clipping():
     assert abs(np.corrcoef(y[:-1], y[1:])[0, 1]) < 0.02
 
 
-def test_agent_radius_is_the_standing_footprint(env):
+@pytest.mark.mjx
+def test_agent_radius_is_the_standing_footprint(ant):
     """AGENT_RADIUS = the Ant's largest horizontal reach (geom centre + its radius) at the initial pose."""
     import mujoco
+    env = ant.env
     m = env.ant.sys.mj_model
     d = mujoco.MjData(m)
     d.qpos[:] = np.asarray(env.ant.sys.init_q)
@@ -100,8 +92,9 @@ def test_agent_radius_is_the_standing_footprint(env):
 
 
 # ---------------------------------------------------------------- on MJX
-def test_layout_and_initial_state(env, fns):
-    reset, _ = fns
+@pytest.mark.mjx
+def test_layout_and_initial_state(ant):
+    env, reset = ant.env, ant.reset
     assert env.obs_size == 30 and env.action_size == 8 and env.max_steps == 500
     assert env.context_idx == (29,) and env.pos_idx == (27, 28)
     assert env.context_low == (-0.4,) and env.context_high == (0.4,)
@@ -123,8 +116,9 @@ def test_layout_and_initial_state(env, fns):
         assert float(s.obs[29]) == 0.0 and float(s.inner.y) == 0.0 and int(s.t) == 0   # initial context 0
 
 
-def test_step_reward_uses_the_seen_obstacle_and_draws_the_next(env, fns, s0):
-    _, step = fns
+@pytest.mark.mjx
+def test_step_reward_uses_the_seen_obstacle_and_draws_the_next(ant):
+    env, step, s0 = ant.env, ant.step, ant.first_state()
     s = s0.replace(params=ContextParams(mu=jnp.float32(0.25), sigma=jnp.float32(0.0)),
                    inner=s0.inner.replace(y=jnp.float32(-0.3)))
     s1, out = step(s, A)
@@ -145,8 +139,9 @@ def test_step_reward_uses_the_seen_obstacle_and_draws_the_next(env, fns, s0):
     assert float(s1.obs[29]) == pytest.approx(0.4)
 
 
-def test_contact_terminates_with_minus_ten(env, fns, s0):
-    _, step = fns
+@pytest.mark.mjx
+def test_contact_terminates_with_minus_ten(ant):
+    step, s0 = ant.step, ant.first_state()
     # torso put next to the obstacle's axis: contact whatever the Ant does in one step
     s1, out = step(_with_qpos(s0, x=1.8, y=0.1), A)
     assert float(out.info["d_o"]) <= 0.0
@@ -158,8 +153,9 @@ def test_contact_terminates_with_minus_ten(env, fns, s0):
     assert float(out.info["d_o"]) > 0.0 and float(out.terminated) == 0.0
 
 
-def test_health_check_is_reported_not_terminal_and_time_limit_truncates(env, fns, s0):
-    _, step = fns
+@pytest.mark.mjx
+def test_health_check_is_reported_not_terminal_and_time_limit_truncates(ant):
+    step, s0 = ant.step, ant.first_state()
     _, out = step(_with_qpos(s0, z=1.6), A)                            # torso above brax's healthy z range
     assert float(out.info["unhealthy"]) == 1.0 and float(out.terminated) == 0.0
     _, out = step(s0.replace(t=jnp.int32(499)), A)

@@ -1,4 +1,5 @@
-"""The baselines of spec rs-mdp.md section 6 as configurations of the one core: DR-SAC, PR-SAC, SC-SAC.
+"""The baselines (docs/method.md, Baselines; docs/baselines.md) as configurations of the one core:
+DR-SAC, PR-SAC, SC-SAC.
 
 All on the cheap point_acc task with the tiny SMALL networks; the end-to-end runs are
 full-jit trainings shared by the module (one compile per algorithm).
@@ -6,6 +7,7 @@ full-jit trainings shared by the module (one compile per algorithm).
 import json
 import os
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -21,17 +23,14 @@ from rsjax.networks import Networks
 from rsjax.run import run
 from rsjax.train import make_train
 
+from helpers import assert_trees_exactly_equal, leaves_equal
+
 
 _sample = jax.jit(replay.sample, static_argnums=2)
 
 
 def _batch(ts, seed, size):
     return _sample(ts.buffer, jax.random.PRNGKey(seed), size)
-
-
-def _leaves_equal(a, b):
-    la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
-    return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +73,7 @@ def test_baseline_defaults_and_validation():
         assert float(cfg.beta) == 0.0 and cfg.K == 0 and not cfg.robust
     cfg = make_config(env="point_acc", algo="pr_sac")
     assert float(cfg.pr_prob) == 0.1 and cfg.pr_ratio == 10 and float(cfg.sc_epsilon) == 0.005
-    # DR range: the task's (envs.md), or the flags'; unused algos keep NaN (not built)
+    # DR range: the task's (docs/envs_tasks.md), or the flags'; unused algos keep NaN (not built)
     env = envs_mjx.make("point_acc")
     d = make_config(env="point_acc", algo="dr_sac")
     assert (d.dr_mu_low, d.dr_sigma_low) == env.dr_low and (d.dr_mu_high, d.dr_sigma_high) == env.dr_high
@@ -179,7 +178,7 @@ def test_dr_batched_autoreset_equals_vmapped_single_env_autoreset():
         return a, b
 
     a, b = both(jax.random.PRNGKey(0))
-    assert _leaves_equal(a, b)
+    assert_trees_exactly_equal(a, b)
     assert np.any(np.asarray(a.params.mu) != 0.0)
 
 
@@ -187,7 +186,7 @@ def test_dr_train_state_holds_per_env_params_that_change(runs):
     cfg, train, res = runs["dr_sac"]
     init_ts = jax.jit(train.init)(jax.random.PRNGKey(0))
     p0, p1 = init_ts.env_state.params, res["state"].env_state.params
-    assert p0.mu.shape == (cfg.num_envs,) and p0.sigma.shape == (cfg.num_envs,)
+    chex.assert_shape([p0.mu, p0.sigma], (cfg.num_envs,))
     assert len(np.unique(np.asarray(p0.mu))) == cfg.num_envs
     for p in (p0, p1):
         assert np.all((np.asarray(p.mu) >= cfg.dr_mu_low) & (np.asarray(p.mu) <= cfg.dr_mu_high))
@@ -293,11 +292,11 @@ def test_pr_trained_adversary_finds_actions_the_agent_values_less(runs):
 
 def test_pr_with_probability_zero_equals_sac(runs):
     sac_res, pr0 = runs["sac"][2], runs["pr_sac_p0"][2]
-    assert _leaves_equal(sac_res["state"].agent, pr0["state"].agent)
-    assert _leaves_equal(sac_res["state"].buffer, pr0["state"].buffer)
+    assert_trees_exactly_equal(sac_res["state"].agent, pr0["state"].agent)
+    assert_trees_exactly_equal(sac_res["state"].buffer, pr0["state"].buffer)
     np.testing.assert_array_equal(np.asarray(sac_res["metrics"]["critic_loss"]),
                                   np.asarray(pr0["metrics"]["critic_loss"]))
-    assert not _leaves_equal(sac_res["state"].agent.actor, runs["pr_sac"][2]["state"].agent.actor)
+    assert not leaves_equal(sac_res["state"].agent.actor, runs["pr_sac"][2]["state"].agent.actor)
 
 
 def test_pr_critic_target_mixes_in_the_adversary(runs):
@@ -325,7 +324,7 @@ def test_pr_resume_equals_uninterrupted(tmp_path, small_kwargs):
     run(cfg, part, seed=2, quiet=True, stop_after_chunks=1)
     resumed = run(cfg, part, seed=2, resume=True, quiet=True)
     assert int(resumed["state"].chunk) == cfg.num_chunks
-    assert _leaves_equal(full["state"], resumed["state"])
+    assert_trees_exactly_equal(full["state"], resumed["state"])
     assert resumed["state"].extra is not None
     rows = open(os.path.join(part, "metrics.jsonl")).read().strip().splitlines()
     assert "adversary_frac" in json.loads(rows[-1])
@@ -399,7 +398,7 @@ def test_sc_update_attacks_the_actor_and_the_target(runs):
 
 def test_sc_with_epsilon_zero_equals_sac(runs):
     sac_res, sc0 = runs["sac"][2], runs["sc_sac_eps0"][2]
-    assert _leaves_equal(sac_res["state"].agent, sc0["state"].agent)
+    assert_trees_exactly_equal(sac_res["state"].agent, sc0["state"].agent)
     np.testing.assert_array_equal(np.asarray(sac_res["metrics"]["actor_loss"]),
                                   np.asarray(sc0["metrics"]["actor_loss"]))
-    assert not _leaves_equal(sac_res["state"].agent.actor, runs["sc_sac"][2]["state"].agent.actor)
+    assert not leaves_equal(sac_res["state"].agent.actor, runs["sc_sac"][2]["state"].agent.actor)

@@ -1,4 +1,5 @@
-"""Lead-car rules (envs.md) on Hopper-acc (MJX) and on the cheap point_acc, and the auto-reset contract."""
+"""Lead-car rules (docs/envs_tasks.md, "The lead-car tasks") on Hopper-acc (MJX) and on the cheap
+point_acc, and the auto-reset contract."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,6 +9,8 @@ import envs_mjx
 from envs_mjx import step_autoreset
 from envs_mjx.base import ContextParams
 from envs_mjx.lead_car import lead_car_reward, lead_car_update
+
+from helpers import assert_trees_exactly_equal
 
 
 def test_unknown_env_names_the_known_ones():
@@ -114,9 +117,14 @@ def test_buffer_stores_truncation_as_not_terminated(small_kwargs):
 
 
 # ---------------------------------------------------------------- Hopper-acc on MJX (one compile)
-def test_hopper_acc_layout_and_initial_state(hopper_env, hopper_fns):
-    reset, _ = hopper_fns
-    env = hopper_env
+@pytest.fixture(scope="module")
+def hopper(task):
+    return task("hopper_acc")
+
+
+@pytest.mark.mjx
+def test_hopper_acc_layout_and_initial_state(hopper):
+    env, reset = hopper.env, hopper.reset
     assert env.obs_size == 13 and env.action_size == 3 and env.max_steps == 500
     assert env.context_idx == (12,) and env.dt == pytest.approx(0.008)
     for i in range(3):
@@ -125,9 +133,9 @@ def test_hopper_acc_layout_and_initial_state(hopper_env, hopper_fns):
         np.testing.assert_allclose(float(s.obs[11]), float(s.inner.d))
 
 
-def test_hopper_acc_step_rules(hopper_env, hopper_fns):
-    reset, step = hopper_fns
-    env = hopper_env
+@pytest.mark.mjx
+def test_hopper_acc_step_rules(hopper):
+    env, reset, step = hopper.env, hopper.reset, hopper.step
     s = reset(jax.random.PRNGKey(5), env.params_like if hasattr(env, "params_like") else env.default_params)
     s1, out = step(s, jnp.zeros(3))
     u = float(s1.inner.task.metrics["x_velocity"])
@@ -149,10 +157,11 @@ def test_hopper_acc_step_rules(hopper_env, hopper_fns):
     assert float(out.truncated) == 1.0 and float(out.terminated) == 0.0
 
 
-def test_hopper_acc_health_check_terminates(hopper_env, hopper_fns):
-    reset, step = hopper_fns
-    s = reset(jax.random.PRNGKey(6), hopper_env.default_params)
-    benv = hopper_env.task.env
+@pytest.mark.mjx
+def test_hopper_acc_health_check_terminates(hopper):
+    step = hopper.step
+    s = hopper.first_state(6)
+    benv = hopper.env.task.env
     qpos = benv.sys.init_q.at[2].set(1.0)                          # torso tilted 1 rad (> 0.2)
     low = jax.jit(benv.pipeline_init)(qpos, jnp.zeros(benv.sys.qd_size()))
     bs = s.inner.task.replace(pipeline_state=low)
@@ -169,14 +178,12 @@ def test_batched_autoreset_equals_vmapped_single():
     acts = jnp.ones((4, 1)) * 0.3
     a, oa = step_autoreset_batch(env, states, acts)
     b, ob = jax.vmap(lambda s, x: step_autoreset(env, s, x))(states, acts)
-    for x, y in zip(jax.tree_util.tree_leaves((a, oa)), jax.tree_util.tree_leaves((b, ob))):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert_trees_exactly_equal((a, oa), (b, ob))
     np.testing.assert_array_equal(np.asarray(a.t), [1, 0, 4, 0])
     # no episode ends: the no-reset branch, still equal
     a, _ = step_autoreset_batch(env, states.replace(t=jnp.zeros(4, jnp.int32)), acts)
     b, _ = jax.vmap(lambda s, x: step_autoreset(env, s, x))(states.replace(t=jnp.zeros(4, jnp.int32)), acts)
-    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert_trees_exactly_equal(a, b)
 
 
 # ---------------------------------------------------------------- static task facts (envs_mjx.spec)
@@ -196,8 +203,9 @@ def test_spec_agrees_with_the_built_env(name):
     _assert_spec_matches(name, envs_mjx.make(name))
 
 
-def test_spec_agrees_with_hopper_acc(hopper_env):
-    _assert_spec_matches("hopper_acc", hopper_env)
+@pytest.mark.mjx
+def test_spec_agrees_with_hopper_acc(hopper):
+    _assert_spec_matches("hopper_acc", hopper.env)
 
 
 def test_spec_imports_no_physics():

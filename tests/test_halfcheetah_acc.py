@@ -1,5 +1,5 @@
-"""HalfCheetah-acc (envs.md): brax's MJX HalfCheetah behind the shared lead car. One jitted
-reset and one jitted step for the module; rules are checked by editing state fields."""
+"""HalfCheetah-acc (docs/envs_tasks.md, HalfCheetah-acc): brax's MJX HalfCheetah behind the shared lead car. One jitted
+reset and one jitted step (conftest's `task`), each compiled once; rules are checked by editing state fields."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,23 +10,16 @@ from envs_mjx import lead_car
 from envs_mjx.base import ContextParams
 from envs_mjx.brax_utils import BraxTask
 
-
-@pytest.fixture(scope="module")
-def env():
-    return envs_mjx.make("halfcheetah_acc")
+pytestmark = pytest.mark.mjx
 
 
 @pytest.fixture(scope="module")
-def fns(env):
-    return jax.jit(env.reset), jax.jit(env.step)
+def cheetah(task):
+    return task("halfcheetah_acc")
 
 
-@pytest.fixture(scope="module")
-def s0(env, fns):
-    return fns[0](jax.random.PRNGKey(0), env.default_params)
-
-
-def test_shares_the_lead_car_mechanism(env):
+def test_shares_the_lead_car_mechanism(cheetah):
+    env = cheetah.env
     hop = envs_mjx.make("point_acc")
     assert type(env) is lead_car.LeadCarEnv and type(hop) is lead_car.LeadCarEnv
     assert isinstance(env.task, BraxTask) and env.task.obs_size == 17 and type(env.task.env).__name__ == "Halfcheetah"
@@ -37,8 +30,8 @@ def test_shares_the_lead_car_mechanism(env):
     assert env.eval_mu == (-0.4, -0.3, -0.2, -0.1, 0.0, 0.1) and env.dr_low == (-0.2, 0.2) and env.dr_high == (0.0, 0.6)
 
 
-def test_layout_and_initial_state(env, fns):
-    reset, _ = fns
+def test_layout_and_initial_state(cheetah):
+    env, reset = cheetah.env, cheetah.reset
     assert env.obs_size == 19 and env.action_size == 6 and env.dt == pytest.approx(0.05)
     assert env.context_idx == (18,) and env.context_low == (0.0,) and env.context_high == (float("inf"),)
     for i in range(3):
@@ -48,8 +41,8 @@ def test_layout_and_initial_state(env, fns):
         assert float(s.obs[18]) == 0.0 and int(s.t) == 0
 
 
-def test_step_rules(env, fns, s0):
-    _, step = fns
+def test_step_rules(cheetah):
+    env, step, s0 = cheetah.env, cheetah.step, cheetah.first_state()
     a = jnp.full(6, 0.3, jnp.float32)           # not weakly typed: the same jitted step as jnp.ones
     # old lead speed in the distance update; v_{t+1} = v_t + mu when sigma = 0
     s = s0.replace(params=ContextParams(mu=jnp.float32(0.25), sigma=jnp.float32(0.0)),
@@ -79,9 +72,9 @@ def test_step_rules(env, fns, s0):
     assert float(out.truncated) == 1.0 and float(out.terminated) == 0.0
 
 
-def test_no_termination_of_its_own(env, fns, s0):
+def test_no_termination_of_its_own(cheetah):
     """brax's HalfCheetah never ends an episode: even upside down, only the lead-car rules do."""
-    _, step = fns
+    step, s0 = cheetah.step, cheetah.first_state()
     ps = s0.inner.task.pipeline_state
     flipped = ps.replace(qpos=ps.qpos.at[2].set(np.pi), q=ps.q.at[2].set(np.pi))       # rooty: on its back
     s = s0.replace(inner=s0.inner.replace(task=s0.inner.task.replace(pipeline_state=flipped)))

@@ -3,10 +3,13 @@ import json
 import os
 
 import numpy as np
+import pytest
 
 from rsjax.config import make_config
 from rsjax.evaluate import evaluate_run
 from rsjax.run import run
+
+pytestmark = pytest.mark.mjx
 
 
 def test_hopper_acc_trains_checkpoints_and_evaluates(tmp_path):

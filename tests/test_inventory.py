@@ -1,4 +1,4 @@
-"""Inventory control (envs.md, Inventory control): data, split, dynamics, reward terms, modes, baseline."""
+"""Inventory control (docs/envs_tasks.md, Inventory control): data, split, dynamics, reward terms, modes, baseline."""
 import os
 import shutil
 
@@ -7,7 +7,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import envs_mjx
 from envs_mjx import step_autoreset
 from envs_mjx.inventory import (HISTORY, InventoryEnv, base_stock_action, inventory_reward,
                                 inventory_step, order_quantity)
@@ -19,13 +18,14 @@ TEST_CODES = {"22907", "20712", "21232", "22629", "21977"}
 
 
 @pytest.fixture(scope="module")
-def env():
-    return envs_mjx.make("inventory")
+def env(task):
+    return task("inventory").env
 
 
 @pytest.fixture(scope="module")
-def fns(env):
-    return jax.jit(env.reset), jax.jit(env.step)
+def fns(task):
+    inv = task("inventory")
+    return inv.reset, inv.step
 
 
 # ---------------------------------------------------------------- data and split

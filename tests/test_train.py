@@ -12,10 +12,7 @@ from rsjax.run import TrainingDiverged, run
 from rsjax.sweep import population, run_sweep
 from rsjax.train import make_train
 
-
-def _leaves_equal(a, b):
-    la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
-    return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
+from helpers import leaves_equal as _leaves_equal
 
 
 @pytest.fixture(scope="module")
@@ -108,13 +105,13 @@ def test_checkpoint_of_other_config_or_corrupt_is_refused(learned_run, tmp_path)
         checkpoint.restore(ckpt, template, cfg, 1)
     with pytest.raises(checkpoint.CheckpointError, match="no checkpoint"):
         checkpoint.restore(str(tmp_path / "none"), template, cfg, 0)
-    # corrupt: copy the run, then damage every array file of the latest step
+    # corrupt: copy the run, then damage every array file of every step (the newest alone
+    # falls back to the older one: tests/test_faults.py)
     import shutil
     bad = str(tmp_path / "bad")
     shutil.copytree(ckpt, bad)
-    step = checkpoint.latest_step(bad)
     damaged = 0
-    for root, _, files in os.walk(os.path.join(bad, str(step), "state")):
+    for root, _, files in os.walk(bad):
         for fn in files:
             p = os.path.join(root, fn)
             if os.path.getsize(p) > 64 and not fn.endswith((".json", "_METADATA")):

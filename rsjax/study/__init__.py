@@ -1,4 +1,4 @@
-"""The studies as single commands (and functions with keyword arguments) (spec: experiments.md items 2, 3, 5).
+"""The studies as single commands (and functions with keyword arguments) (docs/method.md, Experiments, items 2-5).
 
     python -m rsjax.study robustness --env hopper_acc --seeds 0 1 2 --steps N --out DIR
     python -m rsjax.study inventory --algos sac rs_sac sc_sac --seeds 0 1 2 --steps N --out DIR
@@ -35,7 +35,7 @@ items (``rsjax.inventory_eval``); writes inventory.csv/.json,
 normalised_returns.png and orders.png (each policy's orders along one held-out
 demand sequence).
 
-ablation-c: RS-SAC with the given noise clips ``--c`` (default the spec's
+ablation-c: RS-SAC with the given noise clips ``--c`` (default the paper's
 0.01 0.05 0.1 0.5 1.0 1.2), all values and seeds as one
 vmapped sweep, each policy scored by its grid average; writes
 ablation_c.csv/.json/.png.

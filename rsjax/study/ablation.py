@@ -1,4 +1,4 @@
-"""The noise-clip ablation (experiments.md item 3): RS-SAC over the noise clips c and seeds as one
+"""The noise-clip ablation (docs/method.md, Experiments, item 3): RS-SAC over the noise clips c and seeds as one
 vmapped sweep, each policy scored by its grid average; writes ablation_c.csv/.json/.png."""
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from rsjax.config import to_dict
 from rsjax.study.common import train_and_evaluate
 
 
-ABLATION_C = (0.01, 0.05, 0.1, 0.5, 1.0, 1.2)          # the spec's six noise clips
+ABLATION_C = (0.01, 0.05, 0.1, 0.5, 1.0, 1.2)          # the paper's six noise clips
 
 
 def ablation_c(*, env: str, out: str, c_values=ABLATION_C, seeds=(0, 1), overrides=None,

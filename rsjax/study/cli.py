@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from rsjax.run import Interrupted, TrainingDiverged
 from rsjax.study.ablation import ABLATION_C, ablation_c
 from rsjax.study.inventory import inventory
 from rsjax.study.robustness import ROBUSTNESS_ALGOS, robustness
@@ -60,7 +61,10 @@ def main(argv=None):
         if a.study == "ablation-c":
             return ablation_c(env=a.env, c_values=a.c or ABLATION_C, **grid, **common)
         return inventory(algos=a.algos, **common)
-    except ValueError as e:
+    except Interrupted as e:
+        print(f"{e}; finished pieces are kept: run the same command again to continue", file=sys.stderr)
+        sys.exit(128 + e.signum)
+    except (ValueError, RuntimeError, TrainingDiverged) as e:       # (CheckpointError is a RuntimeError)
         sys.exit(f"error: {e}")
 
 

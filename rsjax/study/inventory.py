@@ -1,4 +1,4 @@
-"""The inventory study (experiments.md item 4): SAC, RS-SAC (beta 0.01) and SC-SAC trained on the
+"""The inventory study (docs/method.md, Experiments, item 4): SAC, RS-SAC (beta 0.01) and SC-SAC trained on the
 50 training items (seeds vmapped), each seed's final policy on the 5 held-out items' fixed windows
 against the base-stock policy tuned on the training items (``rsjax.inventory_eval``); writes
 inventory.csv/.json, normalised_returns.png and orders.png."""

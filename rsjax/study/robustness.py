@@ -1,4 +1,4 @@
-"""The locomotion robustness study (experiments.md item 2) at the grain of one (algorithm, seed):
+"""The locomotion robustness study (docs/method.md, Experiments, item 2) at the grain of one (algorithm, seed):
 each piece trains (``rsjax.run``, resumable), evaluates its last policies on the (mu, sigma) grid
 and writes ``ALGO/seed{S}.json`` + ``_actor.npz``; ``summarise_robustness`` aggregates the pieces
 present (see ``rsjax.study`` and docs/results.md)."""
@@ -153,7 +153,8 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
                                   "grid_average_per_seed": avg.tolist(), "mean_grid": sc.mean(0).tolist(),
                                   "train_wall_s": d["train_wall_s"]}
         plots.heatmap(sc.mean(0), mus, sigmas, os.path.join(out, f"heatmap_{algo}.png"),
-                      title=f"{env} {algo}: mean return, {len(d['seeds'])} seeds ({budget})")
+                      title=f"{env} {algo}: mean return over {len(d['seeds'])} seeds\n({budget})",
+                      train_context=(cfg["mu"], cfg["sigma"]))
     io.write_csv(os.path.join(out, "grid_average.csv"),
                  [[algo, f"{s['grid_average_mean']:.3f}", f"{s['grid_average_std']:.3f}", len(s["seeds"]),
                    " ".join(f"{v:.2f}" for v in s["grid_average_per_seed"])] for algo, s in summary["algos"].items()],

@@ -1,8 +1,8 @@
 """Tabular adaptive cruise control (ACC): robust situational Q-learning and exact
 robust value iteration.
 
-The smallest complete case of the method (spec ``rs-mdp.md``; the model is
-``envs.md`` section "Tabular ACC") and the library's exactness anchor: on a
+The smallest complete case of the method (docs/method.md; the model is stated
+in docs/tabular_acc.md) and the library's exactness anchor: on a
 tabular model the robust Bellman operator E3 can be iterated exactly, so the
 sample-based learning rule E4 can be checked against its fixed point. The model,
 its open choices and the study's results are in docs/tabular_acc.md.

@@ -22,7 +22,7 @@ DESCRIPTION = ("Tabular adaptive cruise control (ACC): robust situational Q-lear
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m rsjax.tabular", description=DESCRIPTION)
     sub = p.add_subparsers(dest="cmd", required=True)
-    a = sub.add_parser("acc", help="run the tabular ACC study (experiments.md item 1)")
+    a = sub.add_parser("acc", help="run the tabular ACC study (docs/tabular_acc.md)")
     a.add_argument("--out", required=True, help="output directory")
     a.add_argument("--rewards", nargs="+", default=["raw", "normalised"], choices=list(REWARDS))
     a.add_argument("--seeds", type=int, default=10)

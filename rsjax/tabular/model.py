@@ -6,8 +6,8 @@ dz = ``CONTEXT_STEPS[k]``; a scenario is a probability vector over k
 (``scenario_probs``), kept apart so one model serves every scenario. Joint states
 are flattened as ``x = s * Z + z`` with ``s = v_e * D + (d - d_min)``, so
 ``V.reshape(S, Z)`` puts the context z last. Terminal states (d = d_min or 0)
-absorb with reward 0. The choices the spec leaves open are ``ACCConfig`` fields;
-see docs/tabular_acc.md ("Model and the choices the spec leaves open").
+absorb with reward 0. The choices the paper leaves open are ``ACCConfig`` fields;
+see docs/tabular_acc.md ("Model and the choices the paper leaves open").
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ ORDERS = ("ego_then_distance", "distance_then_speeds", "speeds_then_distance")
 
 @dataclasses.dataclass(frozen=True)
 class ACCConfig:
-    """The tabular ACC model; every open detail of the spec is a field
+    """The tabular ACC model; every detail the paper leaves open is a field
     (docs/tabular_acc.md)."""
 
     v_max: int = 5

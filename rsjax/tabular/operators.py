@@ -1,6 +1,6 @@
 """Exact (robust) Bellman operators and value iteration on the tabular ACC model.
 
-Contract: ``bellman_backup`` is one exact backup of E3 (spec ``rs-mdp.md``) with
+Contract: ``bellman_backup`` is one exact backup of E3 (docs/method.md, E3) with
 exact expectations over the context outcome k,
 
     Q(x, a) <- sum_k p_k [ r + gamma ( (1-beta) (1-done) V(x'_k)

@@ -1,4 +1,4 @@
-"""The tabular ACC study (experiments.md item 1): the numbers and files of
+"""The tabular ACC study (docs/method.md, Experiments, item 1): the numbers and files of
 docs/tabular_acc.md.
 
 Contract: ``run_acc_study(out_dir, reward, ...)`` runs, for one reward variant,
@@ -151,7 +151,7 @@ def run_acc_study(out_dir: str, reward: str = "raw", seeds: int = 10,
                   fixed_states: Sequence[Tuple[int, int]] = ((1, -2), (3, -2), (1, -3), (3, -3)),
                   seed: int = 0, model_overrides: Optional[dict] = None,
                   log: Callable[[str], None] = print) -> dict:
-    """The whole tabular ACC study (experiments.md item 1) for one reward variant.
+    """The whole tabular ACC study (docs/method.md, Experiments, item 1) for one reward variant.
     Writes ``{out_dir}/*_{reward}.{json,csv,png}`` and returns the summary dict."""
     os.makedirs(out_dir, exist_ok=True)
     cfg = acc_config(reward, **(model_overrides or {}))

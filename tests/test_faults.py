@@ -1,0 +1,212 @@
+"""The fault matrix of docs/reliability.md: what a user sees after each fault, what is kept,
+and that the resumed run equals the uninterrupted one. Signals are sent to real
+``train.py`` subprocesses on the cheap point_acc task."""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import pytest
+from helpers import leaves_equal
+
+from rsjax import checkpoint
+from rsjax.config import make_config
+from rsjax.run import load_run_config, run
+from rsjax.train import make_train
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# 16 chunks of 250 steps: long enough to be interrupted in the middle
+ARGS = ["--env", "point_acc", "--algo", "rs_sac", "--steps", "4500", "--learning-starts", "500",
+        "--chunk-steps", "250", "--hidden", "16", "16", "--batch-size", "32", "--K", "4", "--seed", "3",
+        "--checkpoint-every", "4"]
+KW = dict(env="point_acc", algo="rs_sac", total_steps=4500, learning_starts=500, chunk_steps=250,
+          hidden=(16, 16), batch_size=32, K=4)
+
+
+def _env():
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
+    env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def _cli(*args, timeout=300):
+    return subprocess.run([sys.executable, *args], cwd=ROOT, env=_env(), capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def _final_state(out):
+    cfg, seed = load_run_config(out)
+    template = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(seed))
+    return checkpoint.restore(os.path.join(out, "checkpoints"), template, cfg, seed)[0]
+
+
+def _resume_equals_reference(out, reference, expect_in_stdout):
+    """``train.py --resume out`` succeeds, prints ``expect_in_stdout`` and ends in the reference's state."""
+    r = _cli("train.py", "--resume", out)
+    assert r.returncode == 0, r.stderr
+    assert expect_in_stdout in r.stdout, r.stdout
+    assert leaves_equal(_final_state(out), _final_state(reference))
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted run, in-process (same config and seed as ARGS)."""
+    out = str(tmp_path_factory.mktemp("ref") / "run")
+    run(make_config(**KW), out, seed=3, quiet=True, checkpoint_every=4)
+    return out
+
+
+def _interrupt(out, sig, after_lines=3):
+    """Start train.py, send ``sig`` once ``after_lines`` progress lines have appeared; return (rc, stderr)."""
+    p = subprocess.Popen([sys.executable, "train.py", *ARGS, "--out", out], cwd=ROOT, env=_env(),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen = 0
+    for line in p.stdout:
+        if "steps/s" in line:
+            seen += 1
+            if seen == after_lines:
+                p.send_signal(sig)
+                break
+    out_rest, err = p.communicate(timeout=300)
+    return p.returncode, err
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_saves_a_checkpoint_says_how_to_resume_and_resumes_exactly(tmp_path, reference, sig, code):
+    out = str(tmp_path / "run")
+    rc, err = _interrupt(out, sig)
+    assert rc == code, err
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, err                                  # one line, no traceback
+    assert f"{signal.Signals(sig).name}: stopped at env step" in lines[0]
+    assert f"resume with: python train.py --resume {out}" in lines[0]
+    step = int(lines[0].split("env step ")[1].split("/")[0])
+    assert step < 4500
+    # the state at the end of the running chunk was saved (not only the last periodic one)
+    latest = checkpoint.latest_step(os.path.join(out, "checkpoints"))
+    assert 500 + latest * 250 == step
+    _resume_equals_reference(out, reference, f"resumed {out} at env step {step}/4500")
+
+
+def test_kill_9_mid_chunk_resumes_from_the_last_checkpoint_exactly(tmp_path, reference):
+    out = str(tmp_path / "run")
+    rc, _ = _interrupt(out, signal.SIGKILL, after_lines=6)
+    assert rc == -signal.SIGKILL
+    assert checkpoint.latest_step(os.path.join(out, "checkpoints")) == 4       # the periodic one
+    _resume_equals_reference(out, reference, f"resumed {out} at env step 1500/4500")
+
+
+def test_kill_9_mid_save_leaves_the_previous_checkpoint(tmp_path, reference):
+    """A process killed (SIGKILL) inside the save of chunk 8, after orbax wrote its files and
+    before the manifest: chunk 8 is not a checkpoint, chunk 4 is used, the result is exact."""
+    out = str(tmp_path / "run")
+    code = ("import os, signal, sys; sys.argv = ['train.py', *%r, '--out', %r]\n"
+            "from rsjax import checkpoint\n"
+            "orig = checkpoint.io.write_json\n"
+            "def dying(path, obj, **k):\n"
+            "    if path.endswith(checkpoint.MANIFEST) and obj['step'] == 8: os.kill(os.getpid(), signal.SIGKILL)\n"
+            "    return orig(path, obj, **k)\n"
+            "checkpoint.io.write_json = dying\n"
+            "import runpy; runpy.run_path('train.py', run_name='__main__')\n") % (ARGS, out)
+    r = _cli("-c", code)
+    assert r.returncode == -signal.SIGKILL
+    assert os.path.isdir(os.path.join(out, "checkpoints", "8"))                   # orbax's files are there
+    assert checkpoint.latest_step(os.path.join(out, "checkpoints")) == 4
+    _resume_equals_reference(out, reference, f"resumed {out} at env step 1500/4500")
+
+
+def _damage(step_dir, how):
+    """Damage one file of a checkpoint: the largest data file truncated or garbled, a file deleted,
+    the orbax manifest garbled, the meta garbled, our manifest garbled."""
+    files = [os.path.join(r, f) for r, _, fs in os.walk(step_dir) for f in fs]
+    if how in ("truncate", "garble", "delete"):
+        target = max((f for f in files if "/state/" in f), key=os.path.getsize)
+    else:
+        target = next(f for f in files if f.endswith({"ocdbt": "manifest.ocdbt", "meta": "meta/metadata",
+                                                      "manifest": checkpoint.MANIFEST}[how]))
+    if how == "truncate":
+        with open(target, "r+b") as f:
+            f.truncate(os.path.getsize(target) // 2)
+    elif how == "delete":
+        os.remove(target)
+    else:
+        with open(target, "r+b") as f:
+            f.seek(os.path.getsize(target) // 3)
+            f.write(b"\x00garbage\xff" * 4)
+    return target
+
+
+@pytest.mark.parametrize("how", ["truncate", "garble", "delete", "ocdbt", "meta", "manifest"])
+def test_a_damaged_newest_checkpoint_falls_back_to_the_older_one(reference, tmp_path, how):
+    out = str(tmp_path / "run")
+    shutil.copytree(reference, out)
+    ckpt = os.path.join(out, "checkpoints")
+    old, new = checkpoint.steps(ckpt)
+    target = _damage(os.path.join(ckpt, str(new)), how)
+    cfg, seed = load_run_config(out)
+    template = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(seed))
+    state, meta = checkpoint.restore(ckpt, template, cfg, seed)
+    assert int(state.chunk) == old
+    assert len(meta["skipped"]) == 1 and os.path.join(ckpt, str(new)) in meta["skipped"][0]
+    if how in ("truncate", "garble", "delete"):
+        assert target in meta["skipped"][0]                        # the damaged file is named
+
+
+def test_resume_and_evaluate_say_one_line_when_no_checkpoint_is_intact(reference, tmp_path):
+    out = str(tmp_path / "run")
+    shutil.copytree(reference, out)
+    ckpt = os.path.join(out, "checkpoints")
+    for s in checkpoint.steps(ckpt):
+        _damage(os.path.join(ckpt, str(s)), "garble")
+    for cmd in (["train.py", "--resume", out], ["-m", "rsjax.evaluate", out, "--episodes", "1"]):
+        r = _cli(*cmd)
+        assert r.returncode == 1
+        lines = (r.stdout + r.stderr).strip().splitlines()
+        assert lines[-1].startswith("error: no intact checkpoint in") and "is corrupt" in lines[-1], r.stderr
+        assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr and len(r.stderr.splitlines()) == 1
+
+
+def test_resume_falls_back_and_says_so(reference, tmp_path):
+    out = str(tmp_path / "run")
+    shutil.copytree(reference, out)
+    ckpt = os.path.join(out, "checkpoints")
+    old, new = checkpoint.steps(ckpt)
+    target = _damage(os.path.join(ckpt, str(new)), "truncate")
+    _resume_equals_reference(out, reference, f"warning: skipped a damaged checkpoint: {target} is truncated")
+
+
+def test_corrupt_config_and_metrics_files(reference, tmp_path):
+    out = str(tmp_path / "run")
+    shutil.copytree(reference, out)
+    with open(os.path.join(out, "metrics.jsonl"), "a") as f:
+        f.write('{"chunk": 3, "env_st\n')
+    r = _cli("train.py", "--resume", out)
+    assert r.returncode == 0 and "is complete" in r.stdout
+    assert "metrics.jsonl line 17 is corrupt; dropped" in r.stdout
+    rows = open(os.path.join(out, "metrics.jsonl")).read().splitlines()
+    assert len(rows) == 16 and all(json.loads(x) for x in rows)
+    with open(os.path.join(out, "config.json"), "w") as f:
+        f.write('{"config": {"env": "point_')
+    r = _cli("train.py", "--resume", out)
+    assert r.returncode == 1
+    assert r.stderr.strip() == (f"error: {out}/config.json: not valid JSON (Unterminated string starting at: "
+                                "line 1 column 20); the file is corrupt")
+
+
+def test_resume_of_a_finished_run_says_it_is_complete(reference, tmp_path):
+    out = str(tmp_path / "run")
+    shutil.copytree(reference, out)
+    t0 = time.time()
+    r = _cli("train.py", "--resume", out)
+    assert r.returncode == 0
+    assert f"{out} is complete: env step 4500/4500; nothing to resume" in r.stdout
+    assert time.time() - t0 < 120
+
+
+def test_metrics_and_results_are_strict_json(reference):
+    for line in open(os.path.join(reference, "metrics.jsonl")):
+        json.loads(line, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
