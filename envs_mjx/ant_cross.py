@@ -159,6 +159,11 @@ class AntCrossEnv(Env, task_spec=ANT_CROSS):     # context bounds, eval grid, DR
                                terminated=terminated.astype(jnp.float32),
                                truncated=truncated.astype(jnp.float32), info=info)
 
+    def shift_context(self, state: EnvState, delta) -> EnvState:
+        """The obstacle's next y -> clip(y + delta, -0.4, 0.4), observed and used by the next step."""
+        y = self._clip_context(state.inner.y, delta)
+        return state.replace(obs=state.obs.at[self.context_idx[0]].set(y), inner=state.inner.replace(y=y))
+
 
 def make_ant_cross(**kwargs) -> AntCrossEnv:
     return AntCrossEnv(**kwargs)

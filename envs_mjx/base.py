@@ -101,6 +101,18 @@ class Env:
     def make_params(self, mu, sigma) -> ContextParams:
         return ContextParams(mu=jnp.asarray(mu, jnp.float32), sigma=jnp.asarray(sigma, jnp.float32))
 
+    def shift_context(self, state: EnvState, delta) -> EnvState:
+        """The adversary's move of docs/method.md (E2a): the current context z becomes
+        clip(z + delta, context_low, context_high), in the observation and in the state the
+        dynamics read, so the next step follows it. Tasks that support the worst-case
+        context search override this."""
+        raise NotImplementedError(f"{self.name}: the worst-case context search (rsjax.attack) "
+                                  "does not support this task")
+
+    def _clip_context(self, z, delta):
+        """clip(z + delta) to the bounds of a task with one context entry."""
+        return jnp.clip(z + delta, self.context_low[0], self.context_high[0])
+
 
 def _reset_params(reset_key, params, reset_params_fn):
     """(key for env.reset, params for the new episode): the state's own params, or

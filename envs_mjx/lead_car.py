@@ -113,3 +113,8 @@ class LeadCarEnv(Env, task_spec=LEAD_CAR):       # context bounds, eval grid, DR
                       truncated=truncated.astype(jnp.float32),
                       info={"d": d_next, "v": v_next, "crashed": crashed.astype(jnp.float32)})
         return nstate, out
+
+    def shift_context(self, state: EnvState, delta) -> EnvState:
+        """v -> clip(v + delta, 0, inf): the speed the agent observes and the distance follows."""
+        v = self._clip_context(state.inner.v, delta)
+        return state.replace(obs=state.obs.at[self.context_idx[0]].set(v), inner=state.inner.replace(v=v))

@@ -116,8 +116,13 @@ def save(directory: str, step: int, state, cfg: Config, seed: int) -> None:
         mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(payload),
                                                meta=ocp.args.JsonSave(meta)))
         mgr.wait_until_finished()
+    write_manifest(step_dir, step, meta["env_steps"])
+
+
+def write_manifest(step_dir: str, step: int, env_steps: int) -> None:
+    """Seal a finished checkpoint directory: the size and SHA-256 of each of its files."""
     files = {rel: {"size": os.path.getsize(p), "sha256": _sha256(p)} for rel, p in _files(step_dir)}
-    io.write_json(os.path.join(step_dir, MANIFEST), {"step": int(step), "env_steps": meta["env_steps"],
+    io.write_json(os.path.join(step_dir, MANIFEST), {"step": int(step), "env_steps": int(env_steps),
                                                       "files": files})
 
 

@@ -140,3 +140,25 @@ def orders_plot(orders, path, title=""):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def attack_curve(curves, path, title=""):
+    """curves: name -> list (one per seed) of per-eps dicts from ``rsjax.attack``; the worst case
+    found (solid, mean +- std over seeds) and the return under random deltas (dashed)."""
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for n, (name, per_seed) in enumerate(curves.items()):
+        eps = [r["eps"] for r in per_seed[0]]
+        worst = np.array([[r["worst"] for r in c] for c in per_seed])
+        rnd = np.array([[r["random_mean"] for r in c] for c in per_seed])
+        color = f"C{n}"
+        ax.errorbar(eps, worst.mean(0), yerr=worst.std(0) if len(per_seed) > 1 else None, marker="o",
+                    capsize=3, color=color, label=f"{name}: worst case found")
+        ax.plot(eps, rnd.mean(0), ls="--", marker=".", color=color, alpha=0.7, label=f"{name}: random deltas")
+    ax.set_xlabel("eps (per-step bound of the context move)")
+    ax.set_ylabel("episode return")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

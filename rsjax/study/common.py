@@ -49,14 +49,8 @@ def train_and_evaluate(cfg_kwargs, grid, seeds, eval_policies, episodes, mus, si
     env, nets = train.env, train.nets
     stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs, 1), *snaps)        # (members, keep, ...)
     t0 = time.time()
-
-    @jax.jit
-    def score(params):
-        per_policy = jax.vmap(lambda p: evaluate_grid(env, nets, p, jax.random.PRNGKey(eval_seed),
-                                                      mus, sigmas, episodes))(params)
-        return per_policy.mean(axis=(0, 3))                                       # (mu, sigma)
-
-    scores = np.stack([np.asarray(score(jax.tree_util.tree_map(lambda x: x[j], stacked)))
+    score = score_fn(env, nets, mus, sigmas, episodes, eval_seed)
+    scores = np.stack([score(jax.tree_util.tree_map(lambda x: x[j], stacked)).mean(axis=(0, 3))
                        for j in range(len(configs))])
     log(f"[{base.env} {base.algo} eval] {len(configs)} members x {keep} policies x "
         f"{len(mus)}x{len(sigmas)} grid x {episodes} episodes in {time.time() - t0:.0f}s")
@@ -78,8 +72,17 @@ def differing_fields(recorded: dict, now: dict):
 
 
 def score_fn(env, nets, mus, sigmas, episodes, eval_seed):
-    @jax.jit
-    def score(stacked_actor):                                                  # (policies, ...)
-        return jax.vmap(lambda p: evaluate_grid(env, nets, p, jax.random.PRNGKey(eval_seed),
-                                                mus, sigmas, episodes))(stacked_actor)
-    return score                                                               # (policies, mu, sigma, ep)
+    """``score(stacked_actor (policies, ...)) -> returns (policies, mu, sigma, episodes)``.
+
+    One policy's grid is one jitted call (compiled once), the policies a host loop:
+    a single vmapped call over 4 policies x 30 cells x 8 episodes of HalfCheetah-acc
+    (960 MJX episodes) stalled on this CPU with every XLA thread asleep (jax 0.10,
+    2 cores), while 240 at a time ran; the loop also bounds memory.
+    """
+    one = jax.jit(lambda p: evaluate_grid(env, nets, p, jax.random.PRNGKey(eval_seed), mus, sigmas, episodes))
+
+    def score(stacked_actor):
+        n = jax.tree_util.tree_leaves(stacked_actor)[0].shape[0]
+        return np.stack([np.asarray(one(jax.tree_util.tree_map(lambda x: x[i], stacked_actor)))
+                         for i in range(n)])
+    return score

@@ -47,7 +47,7 @@ def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_pol
             snaps.append(jax.tree_util.tree_unflatten(treedef, [z[f"arr_{j}"] for j in range(len(z.files))]))
     stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *snaps)
     t1 = time.time()
-    per = np.asarray(score_fn(train.env, train.nets, mus, sigmas, episodes, eval_seed)(stacked))
+    per = score_fn(train.env, train.nets, mus, sigmas, episodes, eval_seed)(stacked)
     eval_s = time.time() - t1
     log(f"[{cfg.env} {cfg.algo} seed {seed} eval] {keep} policies x {len(mus)}x{len(sigmas)} grid x "
         f"{episodes} episodes in {eval_s:.0f}s: grid average {per.mean():.1f}")
