@@ -168,15 +168,26 @@ def attack_run(run_dir, eps_values, search: Search = Search(), log=print):
     return curve
 
 
-def add_search_flags(p: argparse.ArgumentParser):
+_SEARCH_HELP = {"segments": "pieces of the piecewise-constant delta sequence",
+                "candidates": "sequences per CEM iteration", "iterations": "CEM iterations at most",
+                "seeds": "starting states (episodes) per candidate", "elite": "elite fraction",
+                "smoothing": "weight of the new elite fit", "min_std": "least std of the sampling Gaussian",
+                "patience": "iterations without improvement before stopping",
+                "tol": "improvement that counts, relative to |nominal return|",
+                "random": "random per-step delta sequences for the reference", "seed": "the search's seed"}
+
+
+def add_search_flags(p: argparse.ArgumentParser, prefix=""):
+    """One flag per ``Search`` field, ``--{prefix}{field}``."""
     d = Search()
     for f in dataclasses.fields(Search):
-        p.add_argument(f"--{f.name.replace('_', '-')}", type=type(getattr(d, f.name)), default=getattr(d, f.name),
-                       help=f"search {f.name} (default {getattr(d, f.name)})")
+        p.add_argument(f"--{prefix}{f.name.replace('_', '-')}", dest=f"search_{f.name}",
+                       type=type(getattr(d, f.name)), default=getattr(d, f.name),
+                       help=f"{_SEARCH_HELP[f.name]} (default {getattr(d, f.name)})")
 
 
 def search_of(a) -> Search:
-    return Search(**{f.name: getattr(a, f.name) for f in dataclasses.fields(Search)})
+    return Search(**{f.name: getattr(a, f"search_{f.name}") for f in dataclasses.fields(Search)})
 
 
 def main(argv=None):

@@ -46,13 +46,17 @@ def heatmap(values, mus, sigmas, path, title="", train_context=None):
             ax.text(j, i, f"{values[i, j]:.0f}", ha="center", va="center", fontsize=8,
                     color="black" if values[i, j] > mid else "white")       # readable on light and dark
     if train_context is not None:
-        mu0, sig0 = train_context
-        y = np.interp(mu0, mus, np.arange(len(mus))) if min(mus) <= mu0 <= max(mus) else None
-        x = np.interp(sig0, sigmas, np.arange(len(sigmas))) if min(sigmas) <= sig0 <= max(sigmas) else None
-        if x is not None and y is not None:
-            ax.add_patch(plt.Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, ec="red", lw=2,
-                                       label=f"training context (mu {mu0:g}, sigma {sig0:g})"))
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), fontsize=8, frameon=False)
+        mu0, sig0 = (float(v) for v in train_context)
+        label = f"training context (mu {mu0:g}, sigma {sig0:g})"
+        inside = min(mus) <= mu0 <= max(mus) and min(sigmas) <= sig0 <= max(sigmas)
+        if inside:
+            y = float(np.interp(mu0, mus, np.arange(len(mus))))
+            x = float(np.interp(sig0, sigmas, np.arange(len(sigmas))))
+            if x.is_integer() and y.is_integer():             # a grid cell: outline it
+                ax.add_patch(plt.Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, ec="red", lw=2, label=label))
+            else:                                             # between cells: mark the point
+                ax.plot([x], [y], marker="X", ms=11, mec="white", mfc="red", ls="none", label=label)
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8, frameon=False)
         else:
             ax.set_xlabel(f"sigma  (training context mu {mu0:g}, sigma {sig0:g}: outside the grid)")
     fig.colorbar(im, ax=ax, label="mean episode return")

@@ -84,3 +84,20 @@ def test_inventory_study_against_base_stock(tmp_path):
     assert len(o) == len(dem) == 100 and min(o) >= 0.0 and max(o) <= 4.0
     for f in ("inventory.csv", "normalised_returns.png", "orders.png"):
         assert os.path.exists(os.path.join(out, f))
+
+
+def test_attack_curves_of_a_study_resume_and_aggregate(tmp_path, capsys):
+    out = str(tmp_path / "study")
+    study.main(["robustness", *TINY, "--seeds", "0", "--algos", "sac", "--out", out])
+    args = ["attack", "--out", out, "--algos", "sac", "--seeds", "0", "--eps", "0", "0.5",
+            "--search-candidates", "8", "--search-iterations", "2", "--search-seeds", "2", "--search-random", "4"]
+    rows = study.main(args)
+    assert [r["eps"] for r in rows] == [0.0, 0.5]
+    rec = json.load(open(os.path.join(out, "sac", "seed0_attack.json")))
+    c0, c1 = rec["curve"]
+    assert c0["worst"] == c0["nominal"] and c1["worst"] <= c1["nominal"]
+    for f in ("attack.csv", "attack.json", "attack.png"):
+        assert os.path.exists(os.path.join(out, f))
+    capsys.readouterr()
+    assert study.main(args) == rows                     # resumed from the piece's attack file
+    assert "[attack] sac seed 0" not in capsys.readouterr().out

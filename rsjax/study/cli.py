@@ -1,4 +1,4 @@
-"""``python -m rsjax.study {robustness,ablation-c,inventory}``: parse the flags, call the study."""
+"""``python -m rsjax.study {robustness,ablation-c,inventory,attack}``: parse the flags, call the study."""
 from __future__ import annotations
 
 import argparse
@@ -43,10 +43,23 @@ def main(argv=None):
             q.add_argument("--work", default=None, help="folder for the resumable run folders "
                            "(default OUT/_runs; not meant to be committed)")
             q.add_argument("--force", action="store_true", help="redo pieces that already have results")
+    from rsjax.attack import add_search_flags, search_of
+    from rsjax.study.attack_curves import EPS
+    q = sub.add_parser("attack", help="worst-case context curve of every finished robustness piece (docs/attack.md)")
+    q.add_argument("--out", required=True, help="a robustness study folder")
+    q.add_argument("--algos", nargs="+", default=list(ROBUSTNESS_ALGOS), help="algorithms (default: all five)")
+    q.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
+    q.add_argument("--eps", type=float, nargs="+", default=list(EPS), help="context-move bounds (default 0 0.1 0.25 0.5 1)")
+    q.add_argument("--force", action="store_true", help="redo pieces that already have an attack curve")
+    add_search_flags(q, prefix="search-")
     a = p.parse_args(argv)
     from rsjax.utils import enable_compilation_cache
     enable_compilation_cache()
     try:
+        if a.study == "attack":
+            from rsjax.study.attack_curves import attack_pieces
+            return attack_pieces(out=a.out, algos=a.algos, seeds=a.seeds, eps=a.eps, search=search_of(a),
+                                 force=a.force)
         if a.eval_policies < 1 or a.episodes < 1:
             raise ValueError("--eval-policies and --episodes must be >= 1")
         from rsjax.cli import config_kwargs

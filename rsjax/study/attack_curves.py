@@ -1,0 +1,80 @@
+"""The worst-case context curve per algorithm for a robustness study's pieces (docs/attack.md).
+
+For every finished piece ``DIR/ALGO/seed{S}.json`` (its final actor in
+``seed{S}_actor.npz``), ``rsjax.attack`` searches the worst context sequence
+within +-eps for each eps and writes ``DIR/ALGO/seed{S}_attack.json``
+(resumable: a piece with its attack file is not redone). The aggregate
+``DIR/attack.csv`` / ``attack.png`` show the worst case found and the return
+under random deltas against eps, mean +- std over seeds, all algorithms on one
+figure.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import jax
+import numpy as np
+
+from rsjax import io
+from rsjax.attack import Search, attack
+from rsjax.config import from_dict
+from rsjax.study.common import progress
+from rsjax.train import make_train
+
+EPS = (0.0, 0.1, 0.25, 0.5, 1.0)
+
+
+def load_actor(piece_path, nets):
+    """The final actor parameters saved next to a piece."""
+    treedef = jax.tree_util.tree_structure(nets.init(jax.random.PRNGKey(0))[0])
+    with np.load(piece_path.replace(".json", "_actor.npz")) as z:
+        return jax.tree_util.tree_unflatten(treedef, [z[f"arr_{j}"] for j in range(len(z.files))])
+
+
+def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(), force=False, log=print):
+    pieces = [(a, s) for s in seeds for a in algos if os.path.exists(os.path.join(out, a, f"seed{s}.json"))]
+    if not pieces:
+        raise ValueError(f"no finished pieces of {', '.join(algos)} in {out}")
+    say = progress("attack", log)
+    curves = {}
+    for n, (algo, seed) in enumerate(pieces):
+        path = os.path.join(out, algo, f"seed{seed}.json")
+        target = path.replace(".json", "_attack.json")
+        if os.path.exists(target) and not force:
+            rec = io.read_json(target)
+            if rec["eps"] == list(eps) and rec["search"] == dataclasses.asdict(search):
+                curves.setdefault(algo, []).append(rec["curve"])
+                continue
+        piece = io.read_json(path)
+        cfg = from_dict(piece["config"])
+        trainer = make_train(cfg)
+        actor = load_actor(path, trainer.nets)
+        log(f"[attack] {algo} seed {seed}")
+        curve = attack(trainer.env, lambda o, p=actor: trainer.nets.deterministic(p, o),
+                       trainer.env.make_params(cfg.mu, cfg.sigma), eps, search, log)
+        io.write_json(target, {"algo": algo, "seed": seed, "eps": list(eps), "search": dataclasses.asdict(search),
+                               "curve": curve})
+        curves.setdefault(algo, []).append(curve)
+        say(n + 1, len(pieces))
+    return summarise_attacks(out, curves, search)
+
+
+def summarise_attacks(out, curves, search):
+    from rsjax import plots
+
+    rows = []
+    for algo, per_seed in curves.items():
+        for i, e in enumerate(r["eps"] for r in per_seed[0]):
+            w = [c[i]["worst"] for c in per_seed]
+            rnd = [c[i]["random_mean"] for c in per_seed]
+            rows.append(dict(algo=algo, eps=e, seeds=len(per_seed), worst_mean=float(np.mean(w)),
+                             worst_std=float(np.std(w)), random_mean=float(np.mean(rnd)),
+                             nominal_mean=float(np.mean([c[i]["nominal"] for c in per_seed]))))
+    io.write_csv(os.path.join(out, "attack.csv"), rows)
+    io.write_json(os.path.join(out, "attack.json"), {"search": dataclasses.asdict(search), "rows": rows})
+    plots.attack_curve(curves, os.path.join(out, "attack.png"),
+                       title=f"worst case found within +-eps per step (CEM {search.candidates} x <= "
+                             f"{search.iterations}, {search.segments} segments, {search.seeds} episodes); "
+                             "error bars: std over seeds")
+    return rows
