@@ -15,7 +15,8 @@ in the population (elitism), so the best return per iteration never rises. The
 sampling and the refit run in numpy (float64) from ``seed``; only the rollouts
 are jitted, ``candidates`` at a time. The zero sequence (the nominal
 task) is always evaluated, so the worst case found is never above the nominal
-return; eps = 0 gives the nominal return exactly. The references at each eps:
+return; eps = 0 gives the nominal return exactly (no search: the set is the zero
+sequence alone). The references at each eps:
 the nominal return and the mean return under ``random`` i.i.d. uniform
 per-step deltas in [-eps, eps].
 
@@ -108,7 +109,7 @@ def attack(env, policy_fn, params, eps_values, search: Search = Search(), log=pr
         rng = np.random.default_rng(search.seed)
         mean, std = np.zeros(S), np.ones(S)
         worst, worst_x, history, stale = nominal, np.zeros(S), [], 0
-        for it in range(search.iterations):
+        for it in range(search.iterations if eps > 0 else 0):      # eps = 0: the set is {0}
             x = np.clip(mean + std * rng.standard_normal((N, S)), -1.0, 1.0).astype(np.float32)
             if it > 0:
                 x[0] = worst_x                      # elitism: the incumbent worst stays in the population

@@ -37,7 +37,7 @@ def test_eps_zero_is_the_nominal_return_exactly(setting, curve):
     assert curve[0]["eps"] == 0.0
     # within the search's one program, eps = 0 is the nominal task bit for bit ...
     assert curve[0]["worst"] == curve[0]["nominal"] == curve[0]["random_mean"]
-    assert curve[0]["best_per_iteration"] == [curve[0]["nominal"]] * curve[0]["iterations"]
+    assert curve[0]["iterations"] == 0 and curve[0]["evaluated_sequences"] == 1   # nothing to search
     # ... and a rollout program without any shift agrees to float32 rounding (XLA contracts the
     # lead-car arithmetic into FMAs differently in the two programs)
     assert curve[0]["nominal"] == pytest.approx(nominal, rel=1e-6, abs=1e-5)
