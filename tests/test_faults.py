@@ -18,6 +18,7 @@ from rsjax.config import make_config
 from rsjax.run import load_run_config, run
 from rsjax.train import make_train
 
+pytestmark = pytest.mark.slow      # end to end: the fast loop (-m "not mjx and not slow") skips it
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # 16 chunks of 250 steps: long enough to be interrupted in the middle
 ARGS = ["--env", "point_acc", "--algo", "rs_sac", "--steps", "4500", "--learning-starts", "500",

@@ -8,6 +8,10 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
+pytestmark = pytest.mark.slow      # a subprocess on 2 forced CPU devices
+
 SCRIPT = textwrap.dedent("""
     import json, jax, numpy as np
     from rsjax.utils import enable_compilation_cache

@@ -7,6 +7,7 @@ import pytest
 
 from rsjax import study
 
+pytestmark = pytest.mark.slow      # end to end: the fast loop (-m "not mjx and not slow") skips it
 TINY = ["--env", "point_acc", "--seeds", "0", "1", "--steps", "1500", "--learning-starts", "500",
         "--chunk-steps", "250", "--hidden", "16", "16", "--batch-size", "32", "--K", "4",
         "--episodes", "2", "--eval-policies", "2", "--grid-mu", "-0.2", "0.0", "--grid-sigma", "0.2", "1.0"]

@@ -153,7 +153,8 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
                                   "grid_average_per_seed": avg.tolist(), "mean_grid": sc.mean(0).tolist(),
                                   "train_wall_s": d["train_wall_s"]}
         plots.heatmap(sc.mean(0), mus, sigmas, os.path.join(out, f"heatmap_{algo}.png"),
-                      title=f"{env} {algo}: mean return over {len(d['seeds'])} seeds\n({budget})",
+                      title=f"{env} {algo}: mean return over {len(d['seeds'])} seed{'s' * (len(d['seeds']) != 1)}"
+                            f"\n({budget})",
                       train_context=(cfg["mu"], cfg["sigma"]))
     io.write_csv(os.path.join(out, "grid_average.csv"),
                  [[algo, f"{s['grid_average_mean']:.3f}", f"{s['grid_average_std']:.3f}", len(s["seeds"]),
