@@ -38,7 +38,8 @@ def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_pol
     resume = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) is not None
     t0 = time.time()
     res = run(cfg, run_dir, seed, resume=resume, on_chunk=on_chunk, log=log)
-    train_s = time.time() - t0
+    # the chunks' own wall times (kept in metrics.jsonl across resumes) and this call's start-up
+    train_s = sum(r.get("chunk_s", 0.0) for r in res["metrics"]) + (time.time() - t0) * (not resume)
     train = make_train(cfg)
     treedef = jax.tree_util.tree_structure(res["state"].agent.actor)
     snaps = []
