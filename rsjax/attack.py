@@ -35,7 +35,6 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from rsjax import io
@@ -47,7 +46,7 @@ class Search:
     """The search's settings (its budget is candidates x iterations x seeds episodes per eps)."""
 
     segments: int = 10          # pieces of the piecewise-constant delta sequence
-    candidates: int = 32        # sequences per CEM iteration (the zero sequence is one more)
+    candidates: int = 32        # sequences per CEM iteration (after the first, one is the incumbent)
     iterations: int = 12        # CEM iterations at most
     seeds: int = 4              # starting states (episodes) per candidate
     elite: float = 0.25         # fraction of candidates that refit the Gaussian
@@ -105,7 +104,7 @@ def attack(env, policy_fn, params, eps_values, search: Search = Search(), log=pr
         if eps < 0 or not math.isfinite(eps):
             raise ValueError(f"eps must be finite and >= 0, got {eps}")
         e32 = np.float32(eps)
-        rnd = returns(e32 * rand_x)
+        rnd = returns(e32 * rand_x) if eps > 0 else np.full(search.random, nominal)   # eps = 0: nominal
         rng = np.random.default_rng(search.seed)
         mean, std = np.zeros(S), np.ones(S)
         worst, worst_x, history, stale = nominal, np.zeros(S), [], 0

@@ -106,16 +106,23 @@ def save(directory: str, step: int, state, cfg: Config, seed: int) -> None:
 
     import orbax.checkpoint as ocp
     step_dir = os.path.join(directory, str(step))
-    if os.path.isdir(step_dir):          # a save killed before its manifest, or a damaged older one: replaced
-        shutil.rmtree(step_dir)
+    if os.path.isdir(directory):
+        # this step and any later one belong to a superseded trajectory (a save killed before its
+        # manifest, or checkpoints skipped as damaged when the run resumed from an older one):
+        # orbax refuses to save behind them, so they go first
+        for d in os.listdir(directory):
+            if d.isdigit() and int(d) >= step:
+                shutil.rmtree(os.path.join(directory, d))
     payload, leaves, treedef = _flat(state)
     meta = {"config": to_dict(cfg), "seed": int(seed), "fingerprint": fingerprint(cfg, seed),
             "step": int(step), "env_steps": int(jax.device_get(getattr(state, "env_steps", -1))),
             "num_leaves": len(leaves), "layout": _layout(jax.tree_util.tree_leaves_with_path(state))}
     with _quiet_orbax(), _manager(directory) as mgr:
-        mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(payload),
-                                               meta=ocp.args.JsonSave(meta)))
+        saved = mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(payload),
+                                                       meta=ocp.args.JsonSave(meta)))
         mgr.wait_until_finished()
+    if not saved:
+        raise CheckpointError(f"orbax did not write checkpoint {step_dir}")
     write_manifest(step_dir, step, meta["env_steps"])
 
 
@@ -144,16 +151,22 @@ def _verify(step_dir: str) -> dict:
     try:
         manifest = io.read_json(os.path.join(step_dir, MANIFEST))
         listed = manifest["files"]
-    except (ValueError, KeyError, TypeError) as e:
+    except (OSError, ValueError, KeyError, TypeError) as e:
         raise _Unreadable(f"{os.path.join(step_dir, MANIFEST)} is corrupt ({e})") from None
+    if not listed:
+        raise _Unreadable(f"{os.path.join(step_dir, MANIFEST)} lists no files")
     for rel, want in listed.items():
         p = os.path.join(step_dir, rel)
         if not os.path.exists(p):
             raise _Unreadable(f"{p} is missing")
-        size = os.path.getsize(p)
-        if size != want["size"]:
-            raise _Unreadable(f"{p} is truncated or corrupt ({size} bytes, {want['size']} written)")
-        if _sha256(p) != want["sha256"]:
+        try:
+            size, want_size, want_hash = os.path.getsize(p), want["size"], want["sha256"]
+            same = size == want_size and _sha256(p) == want_hash
+        except (OSError, KeyError, TypeError) as e:
+            raise _Unreadable(f"{p} cannot be checked ({type(e).__name__}: {e})") from None
+        if size != want_size:
+            raise _Unreadable(f"{p} is truncated or corrupt ({size} bytes, {want_size} written)")
+        if not same:
             raise _Unreadable(f"{p} is corrupt (its bytes differ from those written)")
     return manifest
 

@@ -48,6 +48,12 @@ def dumps_line(obj) -> str:
     return json.dumps(clean(obj), allow_nan=False)
 
 
+def write_jsonl(path: str, rows) -> None:
+    """A .jsonl file of ``rows``, replaced atomically."""
+    text = "".join(dumps_line(r) + "\n" for r in rows)
+    _atomic(path, lambda f: f.write(text))
+
+
 def write_csv(path: str, rows, header=None) -> None:
     """Rows of dicts (``header`` defaults to the first row's keys) or of sequences (with ``header``)."""
     rows = list(rows)

@@ -149,9 +149,7 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
         start, rows = 0, []
         say(f"[{cfg.env} {cfg.algo}] compiled init and ran {cfg.prefill_iters * cfg.num_envs} "
             f"random steps in {time.time() - t0:.1f}s; {cfg.num_chunks} chunks of {steps_per_chunk} steps follow")
-    with open(metrics_path, "w") as f:
-        for r in rows:
-            f.write(io.dumps_line(r) + "\n")
+    io.write_jsonl(metrics_path, rows)
 
     done_here = 0
     t_loop = time.time()

@@ -35,8 +35,6 @@ from rsjax.config import Config, validate
 from rsjax.networks import Networks
 from rsjax.variant import Variant
 
-METRIC_NAMES = ("episode_return", "episode_length", "episodes", "reward_mean",
-                "critic_loss", "actor_loss", "alpha", "q_mean", "entropy")
 _UPDATE_METRICS = ("critic_loss", "actor_loss", "alpha", "q_mean", "entropy")
 
 

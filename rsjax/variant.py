@@ -46,4 +46,3 @@ class Variant:
     update_extra: Optional[Callable] = None
     summed: tuple = ()                             # per-update metrics summed (not averaged) per iteration
     chunk_metrics: Optional[Callable] = None
-    metric_names: tuple = ()                       # the names chunk_metrics returns

@@ -211,3 +211,16 @@ def test_resume_of_a_finished_run_says_it_is_complete(reference, tmp_path):
 def test_metrics_and_results_are_strict_json(reference):
     for line in open(os.path.join(reference, "metrics.jsonl")):
         json.loads(line, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+
+
+def test_a_save_after_a_fallback_replaces_the_damaged_newer_checkpoint(reference, tmp_path):
+    """Resume from chunk 12 past a damaged chunk 16, stop after chunk 13: chunk 13 is a real
+    checkpoint (orbax refuses to save behind a newer step, so the damaged one must go first)."""
+    out = str(tmp_path / "run")
+    shutil.copytree(reference, out)
+    ckpt = os.path.join(out, "checkpoints")
+    _damage(os.path.join(ckpt, "16"), "garble")
+    cfg, seed = load_run_config(out)
+    run(cfg, out, seed=seed, resume=True, quiet=True, stop_after_chunks=1, checkpoint_every=4)
+    assert checkpoint.steps(ckpt) == [12, 13]
+    _resume_equals_reference(out, reference, f"resumed {out} at env step 3750/4500")

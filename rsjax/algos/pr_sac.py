@@ -148,16 +148,7 @@ def chunk_metrics(s, env_steps):
                 **{k: jnp.mean(s[k]) for k in ("adversary_critic_loss", "adversary_q")})
 
 
-def _check(cfg):
-    check_beta_zero(cfg)
-    if not isinstance(cfg.pr_ratio, int) or isinstance(cfg.pr_ratio, bool) or cfg.pr_ratio < 1:
-        raise ValueError(f"pr_ratio (agent updates per adversary policy update) must be an integer >= 1, "
-                         f"got {cfg.pr_ratio!r}")
-
-
 PR_SAC = Variant(name="pr_sac", summary="SAC against a TD3 adversary acting with probability --pr-prob",
-                 defaults=SAC_DEFAULTS, check=_check, fields=("pr_prob", "pr_ratio"),
+                 defaults=SAC_DEFAULTS, check=check_beta_zero, fields=("pr_prob", "pr_ratio"),
                  init_extra=init, behaviour=behaviour, mix_target=mix_target, update_extra=update_extra,
-                 summed=("adversary_actor_loss", "adversary_updates"), chunk_metrics=chunk_metrics,
-                 metric_names=("adversary_frac", "adversary_updates", "adversary_critic_loss",
-                               "adversary_actor_loss", "adversary_q"))
+                 summed=("adversary_actor_loss", "adversary_updates"), chunk_metrics=chunk_metrics)

@@ -22,6 +22,10 @@ def main(argv=None):
         add_config_flags(q, sweepable=("c",) if name == "ablation-c" else ())
         q.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
         q.add_argument("--out", required=True, help="study folder")
+        if name == "inventory":       # scored on the held-out items, not on a grid
+            q.add_argument("--algos", nargs="+", default=["sac", "rs_sac", "sc_sac"],
+                           help="algorithms (default sac rs_sac sc_sac; rs_sac uses beta 0.01 unless --beta)")
+            continue
         q.add_argument("--eval-policies", type=int, default=4 if name == "robustness" else 3,
                        help="policies of the last N chunks to evaluate per seed (default "
                             f"{4 if name == 'robustness' else 3}; the paper: 10)")
@@ -31,9 +35,6 @@ def main(argv=None):
         q.add_argument("--grid-mu", type=float, nargs="+", default=None, help="grid mu values (default: the task's)")
         q.add_argument("--grid-sigma", type=float, nargs="+", default=None,
                        help="grid sigma values (default: the task's)")
-        if name == "inventory":
-            q.add_argument("--algos", nargs="+", default=["sac", "rs_sac", "sc_sac"],
-                           help="algorithms (default sac rs_sac sc_sac; rs_sac uses beta 0.01 unless --beta)")
         if name == "robustness":
             q.add_argument("--algos", nargs="+", default=list(ROBUSTNESS_ALGOS),
                            help=f"algorithms (default {' '.join(ROBUSTNESS_ALGOS)}: the paper's five)")
@@ -60,20 +61,20 @@ def main(argv=None):
             from rsjax.study.attack_curves import attack_pieces
             return attack_pieces(out=a.out, algos=a.algos, seeds=a.seeds, eps=a.eps, search=search_of(a),
                                  force=a.force)
-        if a.eval_policies < 1 or a.episodes < 1:
+        if a.study != "inventory" and (a.eval_policies < 1 or a.episodes < 1):
             raise ValueError("--eval-policies and --episodes must be >= 1")
         from rsjax.cli import config_kwargs
         overrides = config_kwargs(a, skip=("c",) if a.study == "ablation-c" else ())
         for k in ("env", "algo"):
             overrides.pop(k)
         common = dict(out=a.out, seeds=a.seeds, overrides=overrides)
+        if a.study == "inventory":
+            return inventory(algos=a.algos, **common)
         grid = dict(eval_policies=a.eval_policies, episodes=a.episodes, grid_mu=a.grid_mu, grid_sigma=a.grid_sigma)
         if a.study == "robustness":
             return robustness(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, work_dir=a.work, force=a.force,
                               **grid, **common)
-        if a.study == "ablation-c":
-            return ablation_c(env=a.env, c_values=a.c or ABLATION_C, **grid, **common)
-        return inventory(algos=a.algos, **common)
+        return ablation_c(env=a.env, c_values=a.c or ABLATION_C, **grid, **common)
     except Interrupted as e:
         print(f"{e}; finished pieces are kept: run the same command again to continue", file=sys.stderr)
         sys.exit(128 + e.signum)

@@ -4,6 +4,7 @@ and writes ``ALGO/seed{S}.json`` + ``_actor.npz``; ``summarise_robustness`` aggr
 present (see ``rsjax.study`` and docs/results.md)."""
 from __future__ import annotations
 
+import json
 import os
 import time
 
@@ -19,13 +20,17 @@ ROBUSTNESS_ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
 
 
 def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_policies: int, episodes: int,
-                     mus, sigmas, eval_seed: int = 1234, log=print):
+                     mus, sigmas, eval_seed: int = 1234, fresh: bool = False, log=print):
     """Train one (algorithm, seed), evaluate its last ``eval_policies`` policies, write the piece."""
     from rsjax import checkpoint
     from rsjax.run import run
 
+    import shutil
+
     run_dir = os.path.join(work_dir, f"{cfg.algo}_seed{seed}")
     snap_dir = os.path.join(run_dir, "policies")
+    if fresh and os.path.isdir(run_dir):          # --force: the piece is retrained from scratch
+        shutil.rmtree(run_dir)
     keep = min(eval_policies, cfg.num_chunks)
     first_kept = cfg.num_chunks - keep
     os.makedirs(snap_dir, exist_ok=True)
@@ -37,9 +42,17 @@ def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_pol
 
     resume = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) is not None
     t0 = time.time()
+    done_before = 0.0
+    if resume:                                    # chunks of earlier processes (metrics.jsonl)
+        with open(os.path.join(run_dir, "metrics.jsonl")) as f:
+            done_before = sum(json.loads(ln).get("chunk_s", 0.0) for ln in f if ln.strip())
     res = run(cfg, run_dir, seed, resume=resume, on_chunk=on_chunk, log=log)
-    # the chunks' own wall times (kept in metrics.jsonl across resumes) and this call's start-up
-    train_s = sum(r.get("chunk_s", 0.0) for r in res["metrics"]) + (time.time() - t0) * (not resume)
+    train_s = done_before + (time.time() - t0)
+    missing = [c for c in range(first_kept + 1, cfg.num_chunks + 1)
+               if not os.path.exists(os.path.join(snap_dir, f"chunk{c:05d}.npz"))]
+    if missing:
+        raise ValueError(f"{run_dir} lacks the policy snapshots of chunks {missing} (kept with other "
+                         "--eval-policies?); pass --force to retrain the piece")
     train = make_train(cfg)
     treedef = jax.tree_util.tree_structure(res["state"].agent.actor)
     snaps = []
@@ -108,7 +121,7 @@ def robustness(*, env: str, out: str, algos=ROBUSTNESS_ALGOS, seeds=(0, 1, 2), o
             continue
         log(f"[study] piece {n + 1}/{len(todo)}: {env} {algo} seed {seed}")
         robustness_piece(cfgs[algo], seed, path, work_dir, eval_policies=eval_policies, episodes=episodes,
-                         mus=mus, sigmas=sigmas, log=log)
+                         mus=mus, sigmas=sigmas, fresh=force, log=log)
         say(n + 1, len(todo))
         summarise_robustness(out, env, algos, seeds, fixed_mu, log=lambda *_: None)
     return summarise_robustness(out, env, algos, seeds, fixed_mu, log=log)
