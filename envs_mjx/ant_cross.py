@@ -108,6 +108,7 @@ def _strong(bstate):
 
 
 class AntCrossEnv(Env, task_spec=ANT_CROSS):     # context bounds, eval grid, DR-SAC range: specs.ANT_CROSS
+    context_field = "y"      # the obstacle's y (shift_context)
     name = "ant_cross"
 
     def __init__(self, max_steps: int = 500, mu: float = ANT_CROSS.mu, sigma: float = ANT_CROSS.sigma,
@@ -159,10 +160,6 @@ class AntCrossEnv(Env, task_spec=ANT_CROSS):     # context bounds, eval grid, DR
                                terminated=terminated.astype(jnp.float32),
                                truncated=truncated.astype(jnp.float32), info=info)
 
-    def shift_context(self, state: EnvState, delta) -> EnvState:
-        """The obstacle's next y -> clip(y + delta, -0.4, 0.4), observed and used by the next step."""
-        y = self._clip_context(state.inner.y, delta)
-        return state.replace(obs=state.obs.at[self.context_idx[0]].set(y), inner=state.inner.replace(y=y))
 
 
 def make_ant_cross(**kwargs) -> AntCrossEnv:

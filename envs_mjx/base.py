@@ -101,17 +101,19 @@ class Env:
     def make_params(self, mu, sigma) -> ContextParams:
         return ContextParams(mu=jnp.asarray(mu, jnp.float32), sigma=jnp.asarray(sigma, jnp.float32))
 
-    def shift_context(self, state: EnvState, delta) -> EnvState:
-        """The adversary's move of docs/method.md (E2a): the current context z becomes
-        clip(z + delta, context_low, context_high), in the observation and in the state the
-        dynamics read, so the next step follows it. Tasks that support the worst-case
-        context search override this."""
-        raise NotImplementedError(f"{self.name}: the worst-case context search (rsjax.attack) "
-                                  "does not support this task")
+    context_field = None     # the name, in ``state.inner``, of a task's one context entry
 
-    def _clip_context(self, z, delta):
-        """clip(z + delta) to the bounds of a task with one context entry."""
-        return jnp.clip(z + delta, self.context_low[0], self.context_high[0])
+    def shift_context(self, state: EnvState, delta) -> EnvState:
+        """The adversary's move of docs/method.md (E2a): the context z (``state.inner`` field
+        ``context_field``) becomes clip(z + delta, context_low, context_high), in the observation
+        and in the state the dynamics read, so the next step follows it. Tasks without a
+        ``context_field`` (inventory) are not supported by the worst-case search."""
+        if self.context_field is None:
+            raise NotImplementedError(f"{self.name}: the worst-case context search (rsjax.attack) "
+                                      "does not support this task")
+        z = jnp.clip(getattr(state.inner, self.context_field) + delta, self.context_low[0], self.context_high[0])
+        return state.replace(obs=state.obs.at[self.context_idx[0]].set(z),
+                             inner=state.inner.replace(**{self.context_field: z}))
 
 
 def _reset_params(reset_key, params, reset_params_fn):

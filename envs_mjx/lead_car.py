@@ -73,6 +73,8 @@ class Task:
 
 
 class LeadCarEnv(Env, task_spec=LEAD_CAR):       # context bounds, eval grid, DR-SAC range: specs.LEAD_CAR
+    context_field = "v"      # the lead car's speed (shift_context)
+
     def __init__(self, name: str, task: Task, max_steps: int = 500,
                  mu: float = LEAD_CAR.mu, sigma: float = LEAD_CAR.sigma):
         self.name = name
@@ -114,7 +116,3 @@ class LeadCarEnv(Env, task_spec=LEAD_CAR):       # context bounds, eval grid, DR
                       info={"d": d_next, "v": v_next, "crashed": crashed.astype(jnp.float32)})
         return nstate, out
 
-    def shift_context(self, state: EnvState, delta) -> EnvState:
-        """v -> clip(v + delta, 0, inf): the speed the agent observes and the distance follows."""
-        v = self._clip_context(state.inner.v, delta)
-        return state.replace(obs=state.obs.at[self.context_idx[0]].set(v), inner=state.inner.replace(v=v))
