@@ -1,6 +1,7 @@
 """Actor and twin critic (docs/method.md): ReLU MLPs, a tanh-squashed Gaussian actor."""
 from __future__ import annotations
 
+import functools
 from typing import Sequence
 
 import flax.linen as nn
@@ -81,6 +82,18 @@ def sample_action(mean, log_std, key):
     return jnp.tanh(u), jnp.sum(logp_u - log_det, axis=-1)
 
 
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _init_pair(actor_module, critic_module, obs_size, action_size, key):
+    """Jitted (one program per module pair and sizes): flax's init run op by op costs
+    ~0.3 s a call outside jit."""
+    ka, kc = jax.random.split(key)
+    obs = jnp.zeros((1, obs_size))
+    act = jnp.zeros((1, action_size))
+    actor_params = actor_module.init(ka, obs)
+    critic_params = jax.vmap(lambda k: critic_module.init(k, obs, act))(jax.random.split(kc, 2))
+    return actor_params, critic_params
+
+
 class Networks:
     """The actor/critic definitions for one config and their apply functions.
 
@@ -96,12 +109,7 @@ class Networks:
 
     def init_pair(self, actor_module, key):
         """(parameters of ``actor_module``, twin critic parameters) for this config's sizes."""
-        ka, kc = jax.random.split(key)
-        obs = jnp.zeros((1, self.obs_size))
-        act = jnp.zeros((1, self.action_size))
-        actor_params = actor_module.init(ka, obs)
-        critic_params = jax.vmap(lambda k: self.critic.init(k, obs, act))(jax.random.split(kc, 2))
-        return actor_params, critic_params
+        return _init_pair(actor_module, self.critic, self.obs_size, self.action_size, key)
 
     def init(self, key):
         """(actor, twin critic) parameters."""

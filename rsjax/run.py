@@ -2,7 +2,8 @@
 (docs/reliability.md for what survives which fault).
 
 ``run(cfg, out_dir, seed)`` executes ``trainer.init`` once and ``trainer.run_chunk``
-repeatedly (both jitted; one compile each), and between chunks prints a
+repeatedly (both jitted, the config an argument: runs in one process whose configs
+share their static fields reuse one compile, see ``programs``), and between chunks prints a
 progress line, appends to ``metrics.jsonl`` (flushed every chunk), checks the
 losses for NaN/inf and writes orbax checkpoints of the full train state. A run
 folder holds::
@@ -19,6 +20,7 @@ running chunk with a checkpoint (``Interrupted``); a second signal aborts at onc
 """
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import math
@@ -29,8 +31,28 @@ import time
 import jax
 
 from rsjax import checkpoint, io, plots
-from rsjax.config import Config, from_dict, to_dict
-from rsjax.train import make_train
+from rsjax.config import STATIC_FIELDS, Config, from_dict, to_dict
+from rsjax.train import Trainer, make_train
+
+_PROGRAMS: collections.OrderedDict = collections.OrderedDict()
+_KEEP_PROGRAMS = 4
+
+
+def programs(cfg: Config) -> tuple[Trainer, object, object]:
+    """(trainer, jitted ``init(key, cfg)``, jitted ``run_chunk(ts, cfg)``) for ``cfg``'s static fields.
+
+    The tunable fields are arguments of both programs, so every config with the same
+    static fields (a study's seeds, a resumed run, a second ``run`` in a notebook) reuses
+    the programs compiled for the first; the last few are kept.
+    """
+    key = tuple(getattr(cfg, n) for n in STATIC_FIELDS)
+    if key not in _PROGRAMS:
+        train = make_train(cfg)
+        _PROGRAMS[key] = (train, jax.jit(train.init), jax.jit(train.run_chunk, donate_argnums=0))
+        while len(_PROGRAMS) > _KEEP_PROGRAMS:
+            _PROGRAMS.popitem(last=False)
+    _PROGRAMS.move_to_end(key)
+    return _PROGRAMS[key]
 
 
 class TrainingDiverged(FloatingPointError):
@@ -122,9 +144,9 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
     os.makedirs(out_dir, exist_ok=True)
     ckpt_dir = os.path.join(out_dir, "checkpoints")
     metrics_path = os.path.join(out_dir, "metrics.jsonl")
-    train = make_train(cfg)
-    init = jax.jit(train.init)
-    chunk_fn = jax.jit(train.run_chunk, donate_argnums=0)
+    train, init_fn, chunk = programs(cfg)
+    init = lambda key: init_fn(key, cfg)                      # noqa: E731
+    chunk_fn = lambda ts: chunk(ts, cfg)                      # noqa: E731
     steps_per_chunk = cfg.chunk_iters * cfg.num_envs
     t0 = time.time()
     if resume:
@@ -145,7 +167,8 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
                 f"{out_dir} already holds checkpoints; use --resume to continue it or a new --out")
         io.write_json(os.path.join(out_dir, "config.json"),
                       {"config": to_dict(cfg), "seed": int(seed), "buffer_capacity": train.capacity})
-        ts = init(jax.random.PRNGKey(seed))
+        # committed to the device like a restored state, so both reuse one chunk program
+        ts = jax.device_put(init(jax.random.PRNGKey(seed)), jax.devices()[0])
         start, rows = 0, []
         say(f"[{cfg.env} {cfg.algo}] compiled init and ran {cfg.prefill_iters * cfg.num_envs} "
             f"random steps in {time.time() - t0:.1f}s; {cfg.num_chunks} chunks of {steps_per_chunk} steps follow")

@@ -11,7 +11,7 @@ from rsjax.utils import enable_compilation_cache  # noqa: E402
 
 from helpers import Task  # noqa: E402
 
-enable_compilation_cache()
+enable_compilation_cache(min_compile_secs=0.0)
 
 # A cheap RS-SAC setting on the pure-JAX lead-car task: compiles in seconds.
 SMALL = dict(env="point_acc", algo="rs_sac", hidden=(32, 32), batch_size=64, K=4,

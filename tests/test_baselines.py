@@ -42,11 +42,14 @@ def runs(small_kwargs):
         "pr_sac": dict(algo="pr_sac"), "sc_sac": dict(algo="sc_sac"),
         "pr_sac_p0": dict(algo="pr_sac", pr_prob=0.0), "sc_sac_eps0": dict(algo="sc_sac", sc_epsilon=0.0),
     }
-    out = {}
+    out, jitted = {}, {}
     for name, kw in settings.items():
         cfg = make_config(**base, **kw)
-        train = make_train(cfg)
-        out[name] = (cfg, train, jax.jit(train)(jax.random.PRNGKey(0)))
+        if cfg.algo not in jitted:         # the p = 0 / eps = 0 limits reuse their algorithm's compile
+            train = make_train(cfg)
+            jitted[cfg.algo] = (train, jax.jit(train))
+        train, f = jitted[cfg.algo]
+        out[name] = (cfg, train, f(jax.random.PRNGKey(0), cfg))
     return out
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from rsjax import checkpoint
 from rsjax.config import make_config, stack
-from rsjax.run import TrainingDiverged, run
+from rsjax.run import TrainingDiverged, programs, run
 from rsjax.sweep import population, run_sweep
 from rsjax.train import make_train
 
@@ -93,6 +93,9 @@ def test_resume_equals_uninterrupted(tmp_path, small_kwargs):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     rows = open(os.path.join(part, "metrics.jsonl")).read().strip().splitlines()
     assert [json.loads(r)["chunk"] for r in rows] == list(range(1, cfg.num_chunks + 1))
+    # the three runs (and any other run of SMALL's static fields) shared one compile
+    _, init, chunk = programs(cfg.replace(beta=0.1))
+    assert init._cache_size() == 1 and chunk._cache_size() == 1
 
 
 def test_checkpoint_of_other_config_or_corrupt_is_refused(learned_run, tmp_path):
@@ -130,7 +133,7 @@ def test_fresh_run_refuses_to_overwrite_checkpoints(learned_run):
 
 
 def test_nan_loss_stops_with_a_clear_error(tmp_path, small_kwargs):
-    cfg = make_config(**{**small_kwargs, "critic_lr": 1e30, "actor_lr": 1e30, "total_steps": 2000})
+    cfg = make_config(**{**small_kwargs, "critic_lr": 1e30, "actor_lr": 1e30})   # shares SMALL's compile
     with pytest.raises(TrainingDiverged, match="non-finite"):
         run(cfg, str(tmp_path / "nan"), seed=0, quiet=True)
     assert os.path.exists(tmp_path / "nan" / "metrics.jsonl")
