@@ -147,16 +147,9 @@ def write(out_dir, curve, search: Search, title=""):
 
 
 def attack_run(run_dir, eps_values, search: Search = Search(), log=print):
-    from rsjax import checkpoint
-    from rsjax.run import load_run_config
-    from rsjax.train import make_train
+    from rsjax.run import restore_run
 
-    cfg, seed = load_run_config(run_dir)
-    trainer = make_train(cfg)
-    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(seed))
-    ts, meta = checkpoint.restore(os.path.join(run_dir, "checkpoints"), template, cfg, seed)
-    for why in meta["skipped"]:
-        log(f"warning: skipped a damaged checkpoint: {why}")
+    cfg, _, trainer, ts = restore_run(run_dir, log)
     env, actor = trainer.env, ts.agent.actor
     curve = attack(env, lambda o: trainer.nets.deterministic(actor, o), env.make_params(cfg.mu, cfg.sigma),
                    eps_values, search, log)

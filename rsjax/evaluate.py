@@ -59,23 +59,18 @@ def write_results(returns, mus, sigmas, out_dir, title="", train_context=None):
 
 
 def evaluate_run(run_dir: str, episodes: int = 8, mus=None, sigmas=None, seed: int = 0, log=print):
-    from rsjax import checkpoint
-    from rsjax.run import load_run_config
-    from rsjax.train import make_train
+    import envs_mjx
+    from rsjax.run import load_run_config, restore_run
 
-    cfg, train_seed = load_run_config(run_dir)
-    train = make_train(cfg)
-    env = train.env
-    mus = list(env.eval_mu if mus is None else mus)
-    sigmas = list(env.eval_sigma if sigmas is None else sigmas)
+    spec = envs_mjx.spec(load_run_config(run_dir)[0].env)
+    mus = list(spec.eval_mu if mus is None else mus)
+    sigmas = list(spec.eval_sigma if sigmas is None else sigmas)
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if any(s < 0 for s in sigmas):
         raise ValueError(f"sigma values must be >= 0, got {sigmas}")
-    template = jax.eval_shape(train.init, jax.random.PRNGKey(train_seed))
-    ts, meta = checkpoint.restore(os.path.join(run_dir, "checkpoints"), template, cfg, train_seed)
-    for why in meta["skipped"]:
-        log(f"warning: skipped a damaged checkpoint: {why}")
+    cfg, _, train, ts = restore_run(run_dir, log)
+    env = train.env
     t0 = time.time()
     fn = jax.jit(lambda p, k: evaluate_grid(env, train.nets, p, k, mus, sigmas, episodes))
     returns = jax.device_get(fn(ts.agent.actor, jax.random.PRNGKey(seed)))

@@ -105,19 +105,13 @@ def baseline_report(env, log=print):
 
 
 def evaluate_run(run_dir: str, log=print):
-    from rsjax import checkpoint
-    from rsjax.run import load_run_config
-    from rsjax.train import make_train
+    from rsjax.run import load_run_config, restore_run
 
-    cfg, seed = load_run_config(run_dir)
-    if cfg.env != "inventory":
-        raise ValueError(f"{run_dir} is a run on {cfg.env!r}, not 'inventory'")
-    train = make_train(cfg)
+    env_name = load_run_config(run_dir)[0].env
+    if env_name != "inventory":
+        raise ValueError(f"{run_dir} is a run on {env_name!r}, not 'inventory'")
+    cfg, _, train, ts = restore_run(run_dir, log)
     env = train.env
-    template = jax.eval_shape(train.init, jax.random.PRNGKey(seed))
-    ts, meta = checkpoint.restore(os.path.join(run_dir, "checkpoints"), template, cfg, seed)
-    for why in meta["skipped"]:
-        log(f"warning: skipped a damaged checkpoint: {why}")
     actor = ts.agent.actor
     res = evaluate_policy(env, lambda obs: train.nets.deterministic(actor, obs))
     base = baseline_report(env, log=log)

@@ -85,6 +85,18 @@ def load_run_config(out_dir: str):
         raise ValueError(f"{path}: not an rsjax run config ({e})") from None
 
 
+def restore_run(run_dir: str, log=print):
+    """(config, seed, trainer, train state) of the newest intact checkpoint of a run folder;
+    a damaged newer checkpoint is skipped with a warning (``checkpoint.restore``)."""
+    cfg, seed = load_run_config(run_dir)
+    trainer = make_train(cfg)
+    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(seed))
+    ts, meta = checkpoint.restore(os.path.join(run_dir, "checkpoints"), template, cfg, seed)
+    for why in meta["skipped"]:
+        log(f"warning: skipped a damaged checkpoint: {why}")
+    return cfg, seed, trainer, ts
+
+
 def _read_metrics(path: str, upto_chunk: int, log):
     """The rows of chunks <= upto_chunk; a corrupt line is dropped with one warning."""
     rows = []
