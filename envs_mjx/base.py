@@ -61,6 +61,10 @@ class Env:
       context_idx: indices of the observation entries that are the context z.
       context_low, context_high: valid bounds of those entries (perturbed
         contexts are clipped to them, docs/method.md, E6).
+      perturb_idx, perturb_low, perturb_high: the context entries the RS
+        target's K perturbations move, and their bounds: by default all of
+        them; a task whose next context repeats known entries (inventory's
+        last 3 demands) names only the new ones.
       max_steps: time limit (truncation).
       default_params: the nominal (training) context-process parameters.
       eval_mu, eval_sigma: the task's evaluation grid axes (docs/envs_tasks.md).
@@ -100,6 +104,18 @@ class Env:
 
     def make_params(self, mu, sigma) -> ContextParams:
         return ContextParams(mu=jnp.asarray(mu, jnp.float32), sigma=jnp.asarray(sigma, jnp.float32))
+
+    @property
+    def perturb_idx(self) -> Sequence[int]:
+        return self.context_idx
+
+    @property
+    def perturb_low(self) -> Sequence[float]:
+        return self.context_low
+
+    @property
+    def perturb_high(self) -> Sequence[float]:
+        return self.context_high
 
     context_field = None     # the name, in ``state.inner``, of a task's one context entry
 

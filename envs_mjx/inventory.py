@@ -2,17 +2,31 @@
 
 One product's warehouse; the context is customer demand. Quantities are in
 normalised units: one unit is one average day of the item's demand
-(``inventory_data``; spikes capped at ``cap`` = 10 units).
+(``inventory_data``; spikes kept). The initial stock of 20 is 20 average days,
+an order of at most 4 a day is at most 4 average days, and the RS-SAC noise
+clip c = 0.5 moves the newest demand by at most half an average day.
 
-Observation (obs_size = lead_time + 4 = 11 by default)::
+Observation at day t (obs_size = lead_time + 4 = 11 by default)::
 
     [0, L)        orders in transit, oldest first: entry 0 arrives in this step
-    L             in-stock level (after the previous day's sales)
-    L+1 .. L+3    the last 3 demands, oldest first: the context z, bounds [0, cap]
+    L             in-stock level at the start of day t (before its arrivals and sales)
+    L+1 .. L+3    the demands of days t-2, t-1, t: the context z, bounds [0, cap]
 
-Action: a in [-1, 1] (the trainer's tanh range) maps linearly to the order
-quantity ``o = max_order * (a + 1) / 2`` in [0, max_order] = [0, 4] units, i.e.
-0 to 4 average days of demand; values outside [-1, 1] are clipped.
+Day t's demand is known when its order is placed (a review after the day's
+orders came in), and the order placed today arrives L days later, so with
+L = 7 that knowledge cannot serve today's demand from today's order. This timing
+makes the factorisation of E1 hold: stock' depends on (x, a, z) only (z holds
+D_t), and of z' = (D_{t-1}, D_t, D_{t+1}) only the newest entry is new,
+exogenous information, so the K perturbations of the RS target (and nothing
+else) move it: ``perturb_idx`` is that one entry (docs/envs_tasks.md,
+"Which context entries the RS target perturbs").
+
+Action: a in [-1, 1] (the trainer's tanh range) maps linearly to
+``q = max_order * (a + 1) / 2`` in [0, max_order] = [0, 4] units; an order
+below ``min_order`` (0.25 units, a quarter of an average day; a in [-1, -0.875))
+is not placed, so "order nothing and pay no fixed cost" is a set of actions a
+tanh policy reaches, not the single point a = -1. Values outside [-1, 1] are
+clipped.
 
 One step (day t), in this order:
 
@@ -30,7 +44,7 @@ One step (day t), in this order:
 Constants (our reading of the paper's unlabelled table; all keyword arguments of
 ``make_inventory``): price 60, holding 1, unit_cost 0.1, fixed_cost 3,
 backlog 1, lead_time 7, initial stock 20, 100 steps per episode (a truncation:
-there is no termination), max_order 4.
+there is no termination), max_order 4, min_order 0.25.
 
 Context process and the two modes (``InventoryParams``, a pytree of arrays):
 
@@ -48,8 +62,8 @@ Context process and the two modes (``InventoryParams``, a pytree of arrays):
   demand level, sigma a multiplicative day-level noise. mu = sigma = 0 is the
   pure historical replay and the nominal (training) setting.
 
-The episode's 103-day demand window is drawn at reset and lives in the state,
-so steps only index it.
+The episode's demand window (days start-3 .. start+100, 104 days) is
+drawn at reset and lives in the state, so steps only index it.
 """
 from __future__ import annotations
 
@@ -82,15 +96,17 @@ class InventoryParams:
 class InventoryState:
     stock: jax.Array       # in-stock level
     transit: jax.Array     # (L,) orders in transit, oldest first
-    demand: jax.Array      # (HISTORY + episode_length,) this episode's demand; today's is demand[t + HISTORY]
+    demand: jax.Array      # (HISTORY + episode_length + 1,) this episode's demand; day t's is demand[t + HISTORY]
     item: jax.Array        # int32 training item replayed (-1 in replay mode)
     start: jax.Array       # int32 first day of the episode in the item's history
 
 
-def order_quantity(action, max_order):
-    """Linear map of a in [-1, 1] (clipped) to the order quantity in [0, max_order]."""
+def order_quantity(action, max_order, min_order=0.0):
+    """a in [-1, 1] (clipped) -> q = max_order (a + 1) / 2 in [0, max_order]; an order below
+    ``min_order`` is not placed (0): not ordering is then an action a policy can take."""
     a = jnp.clip(jnp.reshape(action, ()), -1.0, 1.0)
-    return max_order * (a + 1.0) * 0.5
+    q = max_order * (a + 1.0) * 0.5
+    return jnp.where(q < min_order, 0.0, q)
 
 
 def inventory_step(stock, transit, order, demand):
@@ -137,26 +153,35 @@ class InventoryEnv(Env, task_spec=INVENTORY):     # context bounds, eval grid, D
     def __init__(self, *, price: float = 60.0, holding: float = 1.0, unit_cost: float = 0.1,
                  fixed_cost: float = 3.0, backlog: float = 1.0, lead_time: int = 7,
                  initial_stock: float = 20.0, max_steps: int = 100, max_order: float = 4.0,
-                 cap: float = DEFAULT_CAP, data_dir: Optional[str] = None):
+                 min_order: float = 0.25, cap: float = DEFAULT_CAP, data_dir: Optional[str] = None):
         if int(lead_time) != lead_time or lead_time < 0:
             raise ValueError(f"lead_time must be an integer >= 0, got {lead_time!r}")
         if max_order <= 0:
             raise ValueError(f"max_order must be > 0, got {max_order!r}")
+        if not 0 <= min_order <= max_order:
+            raise ValueError(f"min_order must be in [0, max_order = {max_order}], got {min_order!r}")
         self.data = load_demand(data_dir, cap=cap)
         self.num_days = self.data.num_days
-        if self.num_days < HISTORY + max_steps:
+        if self.num_days < HISTORY + max_steps + 1:
             raise ValueError(f"the demand table has {self.num_days} days; an episode needs "
-                             f"{HISTORY} + max_steps = {HISTORY + max_steps}")
+                             f"{HISTORY} + max_steps + 1 = {HISTORY + max_steps + 1}")
         self.price, self.holding, self.unit_cost = float(price), float(holding), float(unit_cost)
         self.fixed_cost, self.backlog = float(fixed_cost), float(backlog)
         self.lead_time, self.initial_stock = int(lead_time), float(initial_stock)
         self.max_steps, self.max_order, self.cap = int(max_steps), float(max_order), float(cap)
+        self.min_order = float(min_order)
         self.obs_size = self.lead_time + 1 + HISTORY
         self.stock_idx = self.lead_time
         self.context_idx = INVENTORY.context.resolve(self.obs_size)    # the last HISTORY entries
         self.context_high = (self.cap,) * HISTORY           # specs.INVENTORY's is that of the default cap
+
         self._train = jnp.asarray(self.data.train)          # (50, T): the training simulator's items
         self.default_params = self.make_params(INVENTORY.mu, INVENTORY.sigma)
+
+    # only the newest demand is new information in s' (module docstring): the RS target moves it alone
+    perturb_idx = property(lambda self: self.context_idx[-1:])
+    perturb_low = property(lambda self: self.context_low[-1:])
+    perturb_high = property(lambda self: self.context_high[-1:])
 
     # ------------------------------------------------------------------ params
     def make_params(self, mu, sigma) -> InventoryParams:
@@ -170,14 +195,14 @@ class InventoryEnv(Env, task_spec=INVENTORY):     # context bounds, eval grid, D
         seq = jnp.asarray(sequence, jnp.float32)
         if seq.shape != (self.num_days,):
             raise ValueError(f"sequence must have shape ({self.num_days},), got {seq.shape}")
-        if not HISTORY <= int(start) <= self.num_days - self.max_steps:
-            raise ValueError(f"start must be in [{HISTORY}, {self.num_days - self.max_steps}], got {start}")
+        if not HISTORY <= int(start) <= self.num_days - self.max_steps - 1:
+            raise ValueError(f"start must be in [{HISTORY}, {self.num_days - self.max_steps - 1}], got {start}")
         return InventoryParams(mu=jnp.asarray(mu, jnp.float32), sigma=jnp.asarray(sigma, jnp.float32),
                                replay=jnp.float32(1.0), sequence=seq, start=jnp.int32(start))
 
     def window_starts(self):
         """Fixed, non-overlapping episode starts covering an item's history: 3, 103, 203 by default."""
-        return list(range(HISTORY, self.num_days - self.max_steps + 1, self.max_steps))
+        return list(range(HISTORY, self.num_days - self.max_steps, self.max_steps))
 
     def _stack(self, table, codes, mu, sigma):
         starts = self.window_starts()
@@ -199,14 +224,14 @@ class InventoryEnv(Env, task_spec=INVENTORY):     # context bounds, eval grid, D
 
     # ------------------------------------------------------------------ dynamics
     def _obs(self, inner: InventoryState, t):
-        recent = jax.lax.dynamic_slice(inner.demand, (t,), (HISTORY,))
+        recent = jax.lax.dynamic_slice(inner.demand, (t + 1,), (HISTORY,))     # days t-2, t-1, t
         return jnp.concatenate([inner.transit, jnp.reshape(inner.stock, (1,)), recent]).astype(jnp.float32)
 
     def reset(self, key, params: InventoryParams) -> EnvState:
         k_item, k_start, k_noise, k_env = jax.random.split(key, 4)
-        span = HISTORY + self.max_steps
+        span = HISTORY + self.max_steps + 1
         item = jax.random.randint(k_item, (), 0, self._train.shape[0])
-        start_s = jax.random.randint(k_start, (), HISTORY, self.num_days - self.max_steps + 1)
+        start_s = jax.random.randint(k_start, (), HISTORY, self.num_days - self.max_steps)
         sampled = jax.lax.dynamic_slice(self._train, (item, start_s - HISTORY), (1, span))[0]
         start_r = jnp.asarray(params.start, jnp.int32)
         replayed = jax.lax.dynamic_slice(params.sequence, (start_r - HISTORY,), (span,))
@@ -222,7 +247,7 @@ class InventoryEnv(Env, task_spec=INVENTORY):     # context bounds, eval grid, D
 
     def step(self, state: EnvState, action):
         inner = state.inner
-        order = order_quantity(action, self.max_order)
+        order = order_quantity(action, self.max_order, self.min_order)
         demand = inner.demand[state.t + HISTORY]
         stock, transit, sold, lost, arrived = inventory_step(inner.stock, inner.transit, order, demand)
         reward, terms = inventory_reward(sold, lost, stock, order, price=self.price, holding=self.holding,

@@ -20,10 +20,11 @@ Normalisation and spikes (our decisions; the paper leaves them open):
   unit is one average day of that item and every item, train or test, has mean
   ~1. Items differ 30x in volume (6.4 to 187 a day); without this a single order
   scale in [0, 4] could not fit them all. Quantities are continuous.
-- **Spikes.** Normalised demand is capped at ``cap`` (default 10: ten average
-  days in one day). The data's wholesale spikes reach 52 average days; the cap
-  changes 0.38% of the days and removes 2.5% of the total demand. The cap is
-  also the upper bound of the context entries (the last 3 demands).
+- **Spikes.** Kept: the default ``cap`` is infinite, so normalised demand is
+  raw / scale exactly; the data's wholesale spikes reach 51.6 average days
+  (train; 33.4 in the held-out items; 0.38% of the days exceed 10), and Fig. 6
+  of the paper is about how a policy answers them. A finite ``cap`` clips them
+  (an option, not the default); it is also the upper bound of the context entries.
 
 Errors: a missing file raises ``FileNotFoundError`` naming the path; anything
 malformed (header, a non-numeric or negative or non-finite value, a ragged row,
@@ -43,7 +44,7 @@ import numpy as np
 
 DAILY_FILE = "online_retail_top55_daily.csv"
 ITEMS_FILE = "online_retail_top55_items.csv"
-DEFAULT_CAP = 10.0
+DEFAULT_CAP = float("inf")     # no cap: spikes survive normalisation (docstring)
 
 
 class DemandDataError(ValueError):
@@ -57,7 +58,7 @@ def package_data_dir() -> str:
 
 @dataclasses.dataclass(frozen=True)
 class DemandData:
-    """The demand table, normalised and capped.
+    """The demand table, normalised (and capped if ``cap`` is finite).
 
     codes: the StockCodes in file order; dates: ISO dates (length T).
     raw: (N, T) raw daily units; scale: (N,) raw units per normalised unit (item mean);

@@ -69,8 +69,8 @@ def critic_target(nets: Networks, variant, agent: AgentState, batch, key, cfg, e
         target_policy=lambda o, k: nets.policy(agent.actor, o, k, dtype),
         target_q=lambda o, a: nets.q_min(agent.target, o, a, dtype),
         alpha=alpha, gamma=cfg.gamma, beta=cfg.beta, c=cfg.c, tau=cfg.tau,
-        K=cfg.K if (variant.robust and cfg.K > 0) else 0, context_idx=env.context_idx,
-        low=env.context_low, high=env.context_high)
+        K=cfg.K if (variant.robust and cfg.K > 0) else 0, context_idx=env.perturb_idx,
+        low=env.perturb_low, high=env.perturb_high)
     if variant.mix_target is not None:
         y = variant.mix_target(nets, agent, extra, batch, key, cfg, y)
     return y

@@ -35,12 +35,14 @@ def test_data_loading_and_split(env):
     assert len(d.train_idx) == 50 and len(d.test_idx) == 5
     assert set(d.test_codes) == TEST_CODES and not TEST_CODES & set(d.train_codes)
     assert set(d.train_idx) | set(d.test_idx) == set(range(55))
-    # normalisation: one unit = the item's mean day; the cap clips the spikes only
+    # normalisation: one unit = the item's mean day; spikes survive (no cap by default)
     np.testing.assert_allclose((d.raw / d.scale[:, None]).mean(axis=1), 1.0, rtol=1e-9)
-    np.testing.assert_allclose(d.demand, np.minimum(d.raw / d.scale[:, None], 10.0), rtol=1e-6)
-    assert d.demand.max() == pytest.approx(10.0) and d.demand.min() == 0.0
-    capped = (d.raw / d.scale[:, None] > 10.0).mean()
-    assert 0 < capped < 0.01, "the cap touches under 1% of the days"
+    np.testing.assert_allclose(d.demand, d.raw / d.scale[:, None], rtol=1e-6)
+    assert d.demand.max() == pytest.approx(51.57, abs=0.01) and d.demand.min() == 0.0
+    assert d.test.max() > 30, "held-out items keep their spikes too"
+    # a finite cap is an option and clips only the spikes
+    c = load_demand(cap=10.0)
+    assert c.demand.max() == pytest.approx(10.0) and 0 < (d.demand > 10).mean() < 0.01
     # the env's training simulator holds exactly the 50 training items
     np.testing.assert_array_equal(np.asarray(env._train), d.train)
     # 85123A (first column) is a training item with mean 123.48 units a day (items file)
@@ -159,16 +161,17 @@ def test_layout_and_initial_state(env, fns):
     reset, _ = fns
     assert env.obs_size == 11 and env.action_size == 1 and env.max_steps == 100
     assert env.stock_idx == 7 and env.context_idx == (8, 9, 10)
-    assert env.context_low == (0.0,) * 3 and env.context_high == (10.0,) * 3
+    assert env.context_low == (0.0,) * 3 and env.context_high == (np.inf,) * 3
+    assert env.perturb_idx == (10,) and env.perturb_high == (np.inf,), "the RS target moves the newest only"
     for i in range(5):
         s = reset(jax.random.PRNGKey(i), env.default_params)
         item, start = int(s.inner.item), int(s.inner.start)
-        assert 0 <= item < 50 and HISTORY <= start <= 305 - 100
+        assert 0 <= item < 50 and HISTORY <= start <= 305 - 101
         seq = env.data.train[item]
-        np.testing.assert_allclose(np.asarray(s.inner.demand), seq[start - 3:start + 100], rtol=1e-6)
+        np.testing.assert_allclose(np.asarray(s.inner.demand), seq[start - 3:start + 101], rtol=1e-6)
         np.testing.assert_array_equal(np.asarray(s.obs[:7]), 0.0)                        # nothing in transit
         assert float(s.obs[7]) == 20.0                                                   # initial stock
-        np.testing.assert_allclose(np.asarray(s.obs[8:]), seq[start - 3:start], rtol=1e-6)  # last 3 demands
+        np.testing.assert_allclose(np.asarray(s.obs[8:]), seq[start - 2:start + 1], rtol=1e-6)  # days t-2..t
     items = {int(reset(jax.random.PRNGKey(i), env.default_params).inner.item) for i in range(40)}
     assert len(items) > 20, "items are sampled per episode"
 
@@ -215,7 +218,8 @@ def test_env_step_rewards_and_balance_along_an_episode(env):
     obs, nobs, rew = np.asarray(obs), np.asarray(nobs), np.asarray(rew)
     info = jax.tree_util.tree_map(np.asarray, info)
     np.testing.assert_allclose(info["demand"], seq[103:203], rtol=1e-6)                     # replayed from start
-    np.testing.assert_allclose(info["order"], 2.0 * (np.asarray(acts[:, 0]) + 1.0), rtol=1e-6)
+    q = 2.0 * (np.asarray(acts[:, 0]) + 1.0)
+    np.testing.assert_allclose(info["order"], np.where(q < 0.25, 0.0, q), rtol=1e-6)        # min_order 0.25
     before = obs[:, 7] + obs[:, :7].sum(1) + info["order"]
     after = nobs[:, 7] + nobs[:, :7].sum(1) + info["sold"]
     np.testing.assert_allclose(before, after, rtol=1e-4, atol=1e-3)
@@ -223,7 +227,10 @@ def test_env_step_rewards_and_balance_along_an_episode(env):
     expect = (60 * info["sold"] - 1 * nobs[:, 7] - (0.1 * info["order"] + 3 * (info["order"] > 0))
               - 1 * info["lost"])
     np.testing.assert_allclose(rew, expect, rtol=1e-5, atol=1e-3)
-    np.testing.assert_allclose(nobs[:, 8:], np.stack([seq[103 + t - 2:103 + t + 1] for t in range(100)]), rtol=1e-6)
+    # the observation before step t shows days t-2, t-1, t: today's demand is known when ordering
+    np.testing.assert_allclose(obs[:, 8:], np.stack([seq[103 + t - 2:103 + t + 1] for t in range(100)]), rtol=1e-6)
+    np.testing.assert_allclose(obs[:, 10], info["demand"], rtol=1e-6)
+    np.testing.assert_allclose(nobs[:, 8:], np.stack([seq[103 + t - 1:103 + t + 2] for t in range(100)]), rtol=1e-6)
     assert np.all(np.asarray(term) == 0) and np.asarray(trunc).tolist() == [0.0] * 99 + [1.0]
 
 
@@ -255,7 +262,7 @@ def test_replay_mode_vmaps_over_every_held_out_item(env):
     win, d0 = jax.jit(jax.vmap(first_days))(params)
     for i, (code, start) in enumerate(labels):
         seq = env.data.demand[env.data.codes.index(code)]
-        np.testing.assert_allclose(np.asarray(win[i]), seq[start - 3:start + 100], rtol=1e-6)
+        np.testing.assert_allclose(np.asarray(win[i]), seq[start - 3:start + 101], rtol=1e-6)
         assert float(d0[i]) == pytest.approx(float(seq[start]))
     tparams, tlabels = env.train_params()
     assert len(tlabels) == 150 and tparams.sequence.shape == (150, 305)
@@ -268,15 +275,15 @@ def test_mu_sigma_perturb_the_demand(env, fns):
     seq = np.asarray(env.data.test[1])
     base = np.asarray(reset(jax.random.PRNGKey(0), env.replay_params(seq, 3)).inner.demand)
     up = np.asarray(reset(jax.random.PRNGKey(0), env.replay_params(seq, 3, mu=0.5)).inner.demand)
-    np.testing.assert_allclose(up, np.minimum(1.5 * base, 10.0), rtol=1e-6)               # level shift, capped
+    np.testing.assert_allclose(up, 1.5 * base, rtol=1e-6)                                  # level shift
     noisy = np.asarray(reset(jax.random.PRNGKey(0), env.replay_params(seq, 3, sigma=0.3)).inner.demand)
-    assert np.all(noisy >= 0) and np.all(noisy <= 10.0) and np.any(np.abs(noisy - base) > 1e-3)
+    assert np.all(noisy >= 0) and np.any(np.abs(noisy - base) > 1e-3)
     assert np.all(noisy[base == 0] == 0), "multiplicative noise keeps zero days zero"
     # make_params(mu, sigma) is the training simulator, and its leaves vmap
     ps = jax.vmap(env.make_params)(jnp.array([0.0, 0.5]), jnp.array([0.0, 0.0]))
     states = jax.vmap(lambda p: env.reset(jax.random.PRNGKey(5), p))(ps)
     np.testing.assert_allclose(np.asarray(states.inner.demand[1]),
-                               np.minimum(1.5 * np.asarray(states.inner.demand[0]), 10.0), rtol=1e-6)
+                               1.5 * np.asarray(states.inner.demand[0]), rtol=1e-6)
     assert float(env.default_params.mu) == 0.0 and float(env.default_params.sigma) == 0.0
 
 
@@ -291,3 +298,39 @@ def test_base_stock_policy_and_its_tuning(env):
     from rsjax.inventory_eval import base_stock_policy
     res = evaluate_policy(env, base_stock_policy(env, level))
     assert 0.5 < res["test"][1]["normalised_return"] < 1.0 and len(res["test"][0]) == 15
+
+
+def test_small_orders_are_not_placed_so_not_ordering_is_reachable(env, fns):
+    """min_order 0.25: a in [-1, -0.875) orders nothing and pays no fixed cost."""
+    reset, step = fns
+    for a, q in ((-1.0, 0.0), (-0.9, 0.0), (-0.87, 0.26), (0.0, 2.0), (1.0, 4.0)):
+        assert float(order_quantity(jnp.array([a]), 4.0, 0.25)) == pytest.approx(q, abs=1e-5), a
+    s = reset(jax.random.PRNGKey(0), env.replay_params(np.ones(305, np.float32)))
+    for a, fixed in ((-0.9, 0.0), (-0.85, 3.0)):
+        _, out = step(s, jnp.array([a]))
+        assert float(out.info["restock_cost"]) == pytest.approx(fixed + 0.1 * float(out.info["order"]))
+    with pytest.raises(ValueError, match="min_order"):
+        InventoryEnv(min_order=5.0)
+
+
+def test_next_state_does_not_depend_on_the_newest_demand(env, fns):
+    """E1 holds: two futures that differ only in D_{t+1} give the same stock', reward and obs
+    except the newest demand, the one entry the RS target perturbs."""
+    reset, step = fns
+    seq = np.asarray(env.data.test[2]).copy()
+    other = seq.copy()
+    other[104] += 5.0                                          # day start + 1 with start = 103
+    outs = []
+    for q in (seq, other):
+        s = reset(jax.random.PRNGKey(0), env.replay_params(q, start=103))
+        outs.append(step(s, jnp.array([0.3])))
+    (s1, o1), (s2, o2) = outs
+    assert float(o1.reward) == float(o2.reward)
+    np.testing.assert_array_equal(np.asarray(s1.obs[:10]), np.asarray(s2.obs[:10]))
+    assert float(s2.obs[10]) == pytest.approx(float(s1.obs[10]) + 5.0)
+    from rsjax.robust import perturb_contexts
+    pk = perturb_contexts(jax.random.PRNGKey(1), s1.obs[None], 8, 0.5, env.perturb_idx, env.perturb_low,
+                          env.perturb_high)
+    np.testing.assert_array_equal(np.asarray(pk[:, 0, :10]), np.broadcast_to(np.asarray(s1.obs[:10]), (8, 10)))
+    assert np.all(np.abs(np.asarray(pk[:, 0, 10]) - float(s1.obs[10])) <= 0.5 + 1e-6)
+    assert np.any(np.asarray(pk[:, 0, 10]) != float(s1.obs[10]))
