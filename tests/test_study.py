@@ -63,28 +63,50 @@ def test_robustness_study_resumes_a_piece_from_its_run_folder(tmp_path, capsys):
     assert resumed["algos"]["sac"]["mean_grid"] == fresh["algos"]["sac"]["mean_grid"]
 
 
-def test_ablation_c_is_one_sweep(tmp_path, capsys):
+def test_ablation_c_pieces_resume_and_share_one_compile(tmp_path, capsys):
+    from rsjax.run import programs
+    from rsjax.config import make_config
+
     out = str(tmp_path / "abl")
-    study.main(["ablation-c", *TINY, "--c", "0.1", "1.0", "--out", out])
+    args = ["ablation-c", *TINY, "--c", "0.1", "1.0", "--out", out]
+    study.main(args)
     d = json.load(open(os.path.join(out, "ablation_c.json")))
-    assert sorted(d["by_c"]) == ["0.1", "1.0"] and all(v["n"] == 2 for v in d["by_c"].values())
-    assert os.path.exists(os.path.join(out, "ablation_c.png"))
-    assert "1/" in capsys.readouterr().out          # progress lines
+    assert sorted(d["by_c"]) == ["0.1", "1"] and all(v["n"] == 2 for v in d["by_c"].values())
+    assert d["missing"] == []
+    for f in ("ablation_c.png", "ablation_c.csv", "c0.1/seed0.json", "c1/seed1.json"):
+        assert os.path.exists(os.path.join(out, f)), f
+    piece = json.load(open(os.path.join(out, "c1", "seed1.json")))
+    assert piece["config"]["c"] == 1.0 and piece["seed"] == 1
+    assert d["by_c"]["1"]["mean"] == pytest.approx(np.mean([r["grid_average"] for r in d["rows"] if r["c"] == 1.0]))
+    # the four pieces (two c, two seeds) reused one compiled chunk program
+    cfg = make_config(env="point_acc", algo="rs_sac", total_steps=1500, learning_starts=500, chunk_steps=250,
+                      hidden=(16, 16), batch_size=32, K=4)
+    assert programs(cfg)[2]._cache_size() == 1
+    assert "1/4" in capsys.readouterr().out          # progress lines
+    study.main(args)
+    log = capsys.readouterr().out
+    assert "c=0.1 seed 0: found" in log and "eval]" not in log
 
 
-def test_inventory_study_against_base_stock(tmp_path):
+def test_inventory_study_pieces_against_base_stock(tmp_path, capsys):
     out = str(tmp_path / "inv")
-    s = study.main(["inventory", "--seeds", "0", "--steps", "1000", "--learning-starts", "500",
-                    "--chunk-steps", "500", "--hidden", "16", "16", "--batch-size", "32", "--K", "4",
-                    "--algos", "sac", "rs_sac", "--out", out])
+    args = ["inventory", "--seeds", "0", "--steps", "1000", "--learning-starts", "500",
+            "--chunk-steps", "500", "--hidden", "16", "16", "--batch-size", "32", "--K", "4",
+            "--algos", "sac", "rs_sac", "--out", out]
+    study.main(args)
     d = json.load(open(os.path.join(out, "inventory.json")))
-    assert {r["algo"] for r in d["runs"]} == {"sac", "rs_sac"}
+    assert {r["algo"] for r in d["runs"]} == {"sac", "rs_sac"} and d["missing"] == []
     assert all(np.isfinite(r["test_normalised"]) and r["test_normalised"] < 1.0 for r in d["runs"])
+    assert json.load(open(os.path.join(out, "rs_sac", "seed0.json")))["config"]["beta"] == 0.01
     assert 0.5 < d["base_stock"]["test_normalised"] < 1.0
     o, dem, _ = d["orders"]["base_stock"]
     assert len(o) == len(dem) == 100 and min(o) >= 0.0 and max(o) <= 4.0
-    for f in ("inventory.csv", "normalised_returns.png", "orders.png"):
-        assert os.path.exists(os.path.join(out, f))
+    assert max(dem) > 10, "the orders figure shows the held-out window with the largest spike"
+    for f in ("inventory.csv", "normalised_returns.png", "orders.png", "sac/seed0.json", "sac/seed0_actor.npz"):
+        assert os.path.exists(os.path.join(out, f)), f
+    capsys.readouterr()
+    study.main(args)
+    assert "sac seed 0: found" in capsys.readouterr().out
 
 
 def test_attack_curves_of_a_study_resume_and_aggregate(tmp_path, capsys):

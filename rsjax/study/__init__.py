@@ -28,24 +28,29 @@ piece the aggregates are rewritten from the pieces present:
     return_vs_sigma.png    for a few fixed mu, mean +- std over seeds
     training_curves.png    nominal training return per algorithm
 
-inventory: SAC, RS-SAC (beta 0.01) and SC-SAC trained on the 50 training
-items (seeds vmapped), each seed's final policy evaluated on the 5 held-out
-items' fixed windows, against the base-stock policy tuned on the training
-items (``rsjax.inventory_eval``); writes inventory.csv/.json,
-normalised_returns.png and orders.png (each policy's orders along one held-out
-demand sequence).
+inventory: SAC, RS-SAC (beta 0.01) and SC-SAC, one piece per (algorithm,
+seed) in the same way (``ALGO/seed{S}.json`` + ``_actor.npz``): trained on the
+50 training items, the final policy scored on the 5 held-out items' fixed
+windows; the summary sets them against the base-stock policy tuned on the
+training items (``rsjax.inventory_eval``): inventory.csv/.json,
+normalised_returns.png and orders.png (each algorithm's orders along the
+held-out window with the largest demand spike).
 
 ablation-c: RS-SAC with the given noise clips ``--c`` (default the paper's
-0.01 0.05 0.1 0.5 1.0 1.2), all values and seeds as one
-vmapped sweep, each policy scored by its grid average; writes
+0.01 0.05 0.1 0.5 1.0 1.2), one robustness piece per (c, seed)
+(``c{C}/seed{S}.json``), each scored by its grid average; writes
 ablation_c.csv/.json/.png.
+
+The pieces of one process reuse one compile per algorithm: the tunable config
+fields (c, beta, ...) are arguments of the compiled programs
+(``rsjax.run.programs``). A population trained as one vmapped computation is
+``rsjax.sweep``.
 """
 
 from rsjax.study.ablation import ABLATION_C, ablation_c
 from rsjax.study.cli import main
-from rsjax.study.common import train_and_evaluate
 from rsjax.study.inventory import INVENTORY_ALGOS, inventory
 from rsjax.study.robustness import ROBUSTNESS_ALGOS, robustness, robustness_piece, summarise_robustness
 
 __all__ = ["ABLATION_C", "INVENTORY_ALGOS", "ROBUSTNESS_ALGOS", "ablation_c", "inventory", "main", "robustness",
-           "robustness_piece", "summarise_robustness", "train_and_evaluate"]
+           "robustness_piece", "summarise_robustness"]

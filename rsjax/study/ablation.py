@@ -1,5 +1,6 @@
-"""The noise-clip ablation (docs/method.md, Experiments, item 3): RS-SAC over the noise clips c and seeds as one
-vmapped sweep, each policy scored by its grid average; writes ablation_c.csv/.json/.png."""
+"""The noise-clip ablation (docs/method.md, Experiments, item 3) at the grain of one (c, seed): each piece is a
+robustness piece of RS-SAC with that noise clip (``c{C}/seed{S}.json``, resumable, skipped once finished);
+``summarise_ablation`` scores each by its grid average and writes ablation_c.csv/.json/.png."""
 from __future__ import annotations
 
 import os
@@ -7,41 +8,81 @@ import os
 import numpy as np
 
 from rsjax import io
-from rsjax.config import to_dict
-from rsjax.study.common import train_and_evaluate
-
+from rsjax.config import make_config
+from rsjax.study.common import finished_piece, progress
+from rsjax.study.robustness import grid_settings, robustness_piece
 
 ABLATION_C = (0.01, 0.05, 0.1, 0.5, 1.0, 1.2)          # the paper's six noise clips
 
 
-def ablation_c(*, env: str, out: str, c_values=ABLATION_C, seeds=(0, 1), overrides=None,
-               eval_policies: int = 3, episodes: int = 4, grid_mu=None, grid_sigma=None, log=print):
-    """RS-SAC over ``c_values`` x ``seeds`` as one vmapped sweep, each policy scored by its grid average."""
-    from rsjax import plots
+def _piece_path(out, c, seed):
+    return os.path.join(out, f"c{c:g}", f"seed{seed}.json")
 
+
+def ablation_c(*, env: str, out: str, c_values=ABLATION_C, seeds=(0, 1), overrides=None,
+               eval_policies: int = 3, episodes: int = 4, grid_mu=None, grid_sigma=None, work_dir=None,
+               force: bool = False, log=print):
+    """RS-SAC for every (c, seed) not yet in ``out``, each scored on the (mu, sigma) grid; then the summary.
+
+    Pieces of one process share one compile (c is a tunable field: ``rsjax.run.programs``).
+    """
     import envs_mjx
+
     task = envs_mjx.spec(env)
-    mus = list(grid_mu or task.eval_mu)
-    sigmas = list(grid_sigma or task.eval_sigma)
+    mus = [float(m) for m in (grid_mu or task.eval_mu)]
+    sigmas = [float(s) for s in (grid_sigma or task.eval_sigma)]
+    work_dir = work_dir or os.path.join(out, "_runs")
     kw = dict(overrides or {}, env=env, algo="rs_sac")
     kw.pop("c", None)
-    res = train_and_evaluate(kw, {"c": list(c_values)}, seeds, eval_policies, episodes, mus, sigmas, log)
-    avg = res["scores"].mean(axis=(1, 2))
-    rows = [{"c": float(cfg.c), "seed": s, "grid_average": float(v)}
-            for cfg, s, v in zip(res["configs"], res["seeds"], avg)]
-    io.write_csv(os.path.join(out, "ablation_c.csv"), rows)
+    todo = [(s, float(c)) for s in seeds for c in c_values]
+    say = progress(f"{env} ablation-c", log)
+    for n, (seed, c) in enumerate(todo):
+        cfg = make_config(**kw, c=c)
+        path = _piece_path(out, c, seed)
+        if finished_piece(path, cfg, grid_settings(mus, sigmas, episodes, eval_policies, cfg), force):
+            log(f"[ablation-c] c={c:g} seed {seed}: found {path}, not retrained")
+            continue
+        log(f"[ablation-c] piece {n + 1}/{len(todo)}: {env} rs_sac c={c:g} seed {seed}")
+        robustness_piece(cfg, seed, path, work_dir, eval_policies=eval_policies, episodes=episodes,
+                         mus=mus, sigmas=sigmas, fresh=force, run_name=f"rs_sac_c{c:g}_seed{seed}", log=log)
+        say(n + 1, len(todo))
+    return summarise_ablation(out, env, c_values, seeds, log=log)
+
+
+def summarise_ablation(out: str, env: str, c_values, seeds, log=print):
+    """Grid average of every finished (c, seed) piece in ``out``: ablation_c.csv/.json/.png."""
+    from rsjax import plots
+
+    rows, missing, first = [], [], None
+    for c in c_values:
+        for seed in seeds:
+            path = _piece_path(out, c, seed)
+            if not os.path.exists(path):
+                missing.append(f"c={c:g} seed {seed}")
+                continue
+            piece = io.read_json(path)
+            first = first or piece
+            rows.append({"c": float(c), "seed": int(seed), "grid_average": float(np.mean(piece["scores"]))})
     by_c = {}
     for r in rows:
         by_c.setdefault(r["c"], []).append(r["grid_average"])
-    summary = {"env": env, "mu": mus, "sigma": sigmas, "rows": rows, "config": to_dict(res["base"]),
-               "by_c": {str(c): {"mean": float(np.mean(v)), "std": float(np.std(v)), "n": len(v)}
+    summary = {"env": env, "rows": rows, "missing": missing,
+               "by_c": {f"{c:g}": {"mean": float(np.mean(v)), "std": float(np.std(v)), "n": len(v)}
                         for c, v in by_c.items()}}
+    if first is not None:
+        cfg = first["config"]
+        summary.update(mu=first["mu"], sigma=first["sigma"], config=cfg, episodes=first["episodes"],
+                       kept_policies=first["kept_policies"])
+        io.write_csv(os.path.join(out, "ablation_c.csv"), rows)
+        plots.errorbar_plot(list(by_c), [np.mean(v) for v in by_c.values()], [np.std(v) for v in by_c.values()],
+                            os.path.join(out, "ablation_c.png"), xlabel="noise clip c",
+                            ylabel="grid-average return", logx=True,
+                            title=f"{env}: RS-SAC noise-clip ablation\n({cfg['total_steps'] // 1000}k steps, "
+                                  f"{first['kept_policies']} policies x {first['episodes']} episodes per cell; "
+                                  f"bars: std over seeds)")
     io.write_json(os.path.join(out, "ablation_c.json"), summary)
-    plots.errorbar_plot(list(by_c), [np.mean(v) for v in by_c.values()], [np.std(v) for v in by_c.values()],
-                        os.path.join(out, "ablation_c.png"), xlabel="noise clip c",
-                        ylabel="grid-average return", logx=True,
-                        title=f"{env}: RS-SAC noise-clip ablation ({res['base'].total_steps // 1000}k steps, "
-                              f"{len(seeds)} seeds)")
     for c, s in summary["by_c"].items():
         log(f"[ablation-c] c={c}: grid average {s['mean']:.1f} +- {s['std']:.1f} ({s['n']} seeds)")
+    if missing:
+        log(f"[ablation-c] missing: {', '.join(missing)}")
     return summary

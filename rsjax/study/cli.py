@@ -16,12 +16,15 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m rsjax.study", description="Robustness studies.")
     sub = p.add_subparsers(dest="study", required=True)
     for name, hlp in (("robustness", "train algorithms, evaluate on the (mu, sigma) grid, plot"),
-                      ("ablation-c", "RS-SAC noise-clip ablation as one vmapped sweep"),
+                      ("ablation-c", "RS-SAC noise-clip ablation, one resumable piece per (c, seed)"),
                       ("inventory", "SAC, RS-SAC, SC-SAC and base-stock on the held-out demand items")):
         q = sub.add_parser(name, help=hlp)
         add_config_flags(q, sweepable=("c",) if name == "ablation-c" else ())
         q.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
         q.add_argument("--out", required=True, help="study folder")
+        q.add_argument("--work", default=None, help="folder for the resumable run folders "
+                       "(default OUT/_runs; not meant to be committed)")
+        q.add_argument("--force", action="store_true", help="redo pieces that already have results")
         if name == "inventory":       # scored on the held-out items, not on a grid
             q.add_argument("--algos", nargs="+", default=["sac", "rs_sac", "sc_sac"],
                            help="algorithms (default sac rs_sac sc_sac; rs_sac uses beta 0.01 unless --beta)")
@@ -41,9 +44,6 @@ def main(argv=None):
             q.add_argument("--fixed-mu", type=float, nargs="+", default=None,
                            help="mu values of the return-vs-sigma figure (default: the grid's lowest, the "
                                 "training mu and the grid's highest)")
-            q.add_argument("--work", default=None, help="folder for the resumable run folders "
-                           "(default OUT/_runs; not meant to be committed)")
-            q.add_argument("--force", action="store_true", help="redo pieces that already have results")
     from rsjax.attack import add_search_flags, search_of
     from rsjax.study.attack_curves import EPS
     q = sub.add_parser("attack", help="worst-case context curve of every finished robustness piece (docs/attack.md)")
@@ -67,13 +67,12 @@ def main(argv=None):
         overrides = config_kwargs(a, skip=("c",) if a.study == "ablation-c" else ())
         for k in ("env", "algo"):
             overrides.pop(k)
-        common = dict(out=a.out, seeds=a.seeds, overrides=overrides)
+        common = dict(out=a.out, seeds=a.seeds, overrides=overrides, work_dir=a.work, force=a.force)
         if a.study == "inventory":
             return inventory(algos=a.algos, **common)
         grid = dict(eval_policies=a.eval_policies, episodes=a.episodes, grid_mu=a.grid_mu, grid_sigma=a.grid_sigma)
         if a.study == "robustness":
-            return robustness(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, work_dir=a.work, force=a.force,
-                              **grid, **common)
+            return robustness(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, **grid, **common)
         return ablation_c(env=a.env, c_values=a.c or ABLATION_C, **grid, **common)
     except Interrupted as e:
         print(f"{e}; finished pieces are kept: run the same command again to continue", file=sys.stderr)

@@ -1,18 +1,19 @@
-"""Pieces the studies share: progress lines with an ETA, training a population and evaluating
-its last policies on a (mu, sigma) grid in one jit, the code version of a result."""
+"""Pieces the studies share: progress lines with an ETA, training one resumable piece, recognising a
+finished piece, scoring policies on a (mu, sigma) grid, the code version of a result."""
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import subprocess
 import time
 
 import jax
 import numpy as np
 
-from rsjax.config import make_config
+from rsjax import io
+from rsjax.config import to_dict
 from rsjax.evaluate import evaluate_grid
-from rsjax.sweep import population, run_sweep
-from rsjax.train import make_train
 
 
 def progress(prefix, log):
@@ -25,37 +26,42 @@ def progress(prefix, log):
     return say
 
 
-def train_and_evaluate(cfg_kwargs, grid, seeds, eval_policies, episodes, mus, sigmas, log=print,
-                       eval_seed=1234):
-    """Train the population (grid x seeds) in one sweep and evaluate its last policies.
+def train_piece(cfg, seed: int, run_dir: str, *, on_chunk=None, fresh: bool = False, log=print):
+    """``rsjax.run`` of one piece in ``run_dir``, resumed from its checkpoint if it has one
+    (``fresh``: the folder is removed first). Returns (run result, training seconds over every
+    process that worked on it)."""
+    from rsjax import checkpoint
+    from rsjax.run import run
 
-    Returns dict with ``scores`` (members, len(mus), len(sigmas)), ``curves`` and
-    the member settings.
-    """
-    base = make_config(**cfg_kwargs, **{k: v[0] for k, v in grid.items()})
-    configs, member_seeds = population(base, grid, seeds)
-    keep = min(eval_policies, base.num_chunks)
-    first_kept = base.num_chunks - keep
-    snaps = []
-    say = progress(f"{base.env} {base.algo} train", log)
-
-    def on_chunk(i, ts, n):
-        say(i + 1, base.num_chunks)
-        if i >= first_kept:
-            snaps.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[:n], jax.device_get(ts.agent.actor)))
-
-    res = run_sweep(configs, member_seeds, quiet=True, on_chunk=on_chunk)
-    train = make_train(base)
-    env, nets = train.env, train.nets
-    stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs, 1), *snaps)        # (members, keep, ...)
+    if fresh and os.path.isdir(run_dir):
+        shutil.rmtree(run_dir)
+    resume = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) is not None
+    done_before = 0.0
+    if resume:                                    # chunks of earlier processes (metrics.jsonl)
+        with open(os.path.join(run_dir, "metrics.jsonl")) as f:
+            done_before = sum(json.loads(ln).get("chunk_s", 0.0) for ln in f if ln.strip())
     t0 = time.time()
-    score = score_fn(env, nets, mus, sigmas, episodes, eval_seed)
-    scores = np.stack([score(jax.tree_util.tree_map(lambda x: x[j], stacked)).mean(axis=(0, 3))
-                       for j in range(len(configs))])
-    log(f"[{base.env} {base.algo} eval] {len(configs)} members x {keep} policies x "
-        f"{len(mus)}x{len(sigmas)} grid x {episodes} episodes in {time.time() - t0:.0f}s")
-    return {"scores": scores, "curves": res["metrics"], "configs": configs, "seeds": member_seeds,
-            "rows": res["rows"], "base": base, "kept_policies": keep}
+    res = run(cfg, run_dir, seed, resume=resume, on_chunk=on_chunk, log=log)
+    return res, done_before + (time.time() - t0)
+
+
+def finished_piece(path: str, cfg, expect: dict, force: bool = False) -> bool:
+    """Whether ``path`` holds a finished piece made with ``cfg`` and the recorded values ``expect``;
+    a piece made with other settings raises (it is not silently reused or overwritten)."""
+    if force or not os.path.exists(path):
+        return False
+    rec = io.read_json(path)
+    diff = differing_fields(rec["config"], to_dict(cfg)) + [k for k, v in expect.items() if rec.get(k) != v]
+    if diff:
+        raise ValueError(f"{path} was made with other settings ({', '.join(diff)}); "
+                         "pass --force to redo it or use another --out")
+    return True
+
+
+def curve_of(rows):
+    """The training curve of a piece from its metrics rows (non-finite values as None)."""
+    return {k: [r.get(k) if r.get(k) is None or np.isfinite(r[k]) else None for r in rows]
+            for k in ("env_steps", "episode_return", "critic_loss", "alpha", "q_mean")}
 
 
 def git_commit():

@@ -1,19 +1,20 @@
-"""The inventory study (docs/method.md, Experiments, item 4): SAC, RS-SAC (beta 0.01) and SC-SAC trained on the
-50 training items (seeds vmapped), each seed's final policy on the 5 held-out items' fixed windows
-against the base-stock policy tuned on the training items (``rsjax.inventory_eval``); writes
-inventory.csv/.json, normalised_returns.png and orders.png."""
+"""The inventory study (docs/method.md, Experiments, item 4) at the grain of one (algorithm, seed): SAC, RS-SAC
+(beta 0.01) and SC-SAC trained on the 50 training items (``rsjax.run``, resumable), each final policy scored on
+the 5 held-out items' fixed windows (``ALGO/seed{S}.json`` + ``_actor.npz``, skipped once finished);
+``summarise_inventory`` sets them against the base-stock policy tuned on the training items
+(``rsjax.inventory_eval``) and writes inventory.csv/.json, normalised_returns.png and orders.png."""
 from __future__ import annotations
 
 import os
+import time
 
 import jax
 import numpy as np
 
 from rsjax import io
-from rsjax.config import make_config
+from rsjax.config import make_config, to_dict
 from rsjax.rollout import rollout
-from rsjax.study.common import progress
-from rsjax.sweep import population, run_sweep
+from rsjax.study.common import curve_of, finished_piece, git_commit, progress, train_piece
 from rsjax.train import make_train
 
 
@@ -29,14 +30,47 @@ def _orders_along(env, policy_fn, params):
     return t["order"], t["demand"], t["stock"]
 
 
-def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=None, log=print):
-    """SAC, RS-SAC (beta 0.01 unless ``overrides`` has beta), SC-SAC and the tuned base-stock
-    policy on the held-out items."""
-    from rsjax import plots
-    from rsjax.inventory_eval import base_stock_policy, baseline_report, evaluate_policy
+def _spike_window(env):
+    """The held-out window with the largest one-day demand (the paper's Fig. 6 is about spikes):
+    its replay params and (StockCode, start) label."""
+    params, labels = env.test_params()
+    seq, starts = np.asarray(params.sequence), np.asarray(params.start)
+    peak = [seq[i, s:s + env.max_steps].max() for i, s in enumerate(starts)]
+    i = int(np.argmax(peak))
+    return jax.tree_util.tree_map(lambda x: x[i], params), labels[i]
 
-    rows, orders = [], {}
-    env = first = test_labels = None
+
+def inventory_piece(cfg, seed: int, piece_path: str, work_dir: str, fresh: bool = False, log=print):
+    """Train one (algorithm, seed) and score its final deterministic policy on the held-out windows."""
+    from rsjax.inventory_eval import evaluate_policy
+
+    res, train_s = train_piece(cfg, seed, os.path.join(work_dir, f"{cfg.algo}_seed{seed}"), fresh=fresh, log=log)
+    train = make_train(cfg)
+    env, nets, actor = train.env, train.nets, res["state"].agent.actor
+    policy = lambda obs: nets.deterministic(actor, obs)         # noqa: E731
+    ev = evaluate_policy(env, policy)
+    first, label = _spike_window(env)
+    orders = jax.device_get(jax.jit(lambda q: _orders_along(env, policy, q))(first))
+    piece = {"env": cfg.env, "algo": cfg.algo, "seed": int(seed),
+             "test_normalised": ev["test"][1]["normalised_return"],
+             "train_normalised": ev["train"][1]["normalised_return"], "test_return": ev["test"][1]["ret"],
+             "test_fill_rate": ev["test"][1]["fill_rate"], "test_mean_order": ev["test"][1]["mean_order"],
+             "test_rows": ev["test"][0], "orders": io.clean(orders), "orders_sequence": list(map(str, label)),
+             "curve": curve_of(res["metrics"]), "config": to_dict(cfg), "train_wall_s": round(train_s, 1),
+             "commit": git_commit(), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
+    log(f"[inventory {cfg.algo} seed {seed}] held-out normalised return {piece['test_normalised']:.3f}")
+    os.makedirs(os.path.dirname(piece_path), exist_ok=True)
+    np.savez_compressed(piece_path.replace(".json", "_actor.npz"), *jax.tree_util.tree_leaves(jax.device_get(actor)))
+    io.write_json(piece_path, piece, indent=None)
+    return piece
+
+
+def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=None, work_dir=None,
+              force: bool = False, log=print):
+    """SAC, RS-SAC (beta 0.01 unless ``overrides`` has beta), SC-SAC: every (algorithm, seed) not yet
+    in ``out``, then the summary against the tuned base-stock policy."""
+    work_dir = work_dir or os.path.join(out, "_runs")
+    cfgs = {}
     for algo in algos:
         kw = dict(overrides or {}, env="inventory", algo=algo)
         if algo == "rs_sac":
@@ -44,44 +78,70 @@ def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=Non
         else:
             kw.pop("beta", None)
             kw.pop("K", None)
-        base = make_config(**kw)
-        configs, member_seeds = population(base, {}, seeds)
-        say = progress(f"inventory {algo} train", log)
-        res = run_sweep(configs, member_seeds, quiet=True, on_chunk=lambda i, ts, n: say(i + 1, base.num_chunks))
-        train = make_train(base)
-        env, nets = train.env, train.nets
-        test_params, test_labels = env.test_params()
-        first = jax.tree_util.tree_map(lambda x: x[0], test_params)
-        for j, seed in enumerate(member_seeds):
-            actor = jax.tree_util.tree_map(lambda x: x[j], res["state"].agent.actor)
-            ev = evaluate_policy(env, lambda obs, p=actor: nets.deterministic(p, obs))
-            rows.append(dict(algo=algo, seed=seed, test_normalised=ev["test"][1]["normalised_return"],
-                             train_normalised=ev["train"][1]["normalised_return"],
-                             test_return=ev["test"][1]["ret"], test_fill_rate=ev["test"][1]["fill_rate"]))
-            if j == 0:
-                orders[algo] = jax.jit(lambda p, q: _orders_along(
-                    env, lambda o: nets.deterministic(p, o), q))(actor, first)
-        log(f"[inventory] {algo}: held-out normalised return "
-            f"{np.mean([r['test_normalised'] for r in rows if r['algo'] == algo]):.3f}")
+        cfgs[algo] = make_config(**kw)
+    todo = [(s, a) for s in seeds for a in algos]
+    say = progress("inventory study", log)
+    for n, (seed, algo) in enumerate(todo):
+        path = os.path.join(out, algo, f"seed{seed}.json")
+        if finished_piece(path, cfgs[algo], {}, force):
+            log(f"[inventory] {algo} seed {seed}: found {path}, not retrained")
+            continue
+        log(f"[inventory] piece {n + 1}/{len(todo)}: {algo} seed {seed}")
+        inventory_piece(cfgs[algo], seed, path, work_dir, fresh=force, log=log)
+        say(n + 1, len(todo))
+    return summarise_inventory(out, algos, seeds, log=log)
+
+
+def summarise_inventory(out: str, algos, seeds, log=print):
+    """The finished pieces in ``out`` against the tuned base-stock policy (files: module docstring)."""
+    import envs_mjx
+    from rsjax import plots
+    from rsjax.inventory_eval import base_stock_policy, baseline_report
+
+    rows, orders, missing, budget = [], {}, [], ""
+    for algo in algos:
+        for seed in seeds:
+            path = os.path.join(out, algo, f"seed{seed}.json")
+            if not os.path.exists(path):
+                missing.append(f"{algo} seed {seed}")
+                continue
+            p = io.read_json(path)
+            rows.append({k: p[k] for k in ("algo", "seed", "test_normalised", "train_normalised", "test_return",
+                                           "test_fill_rate", "test_mean_order")})
+            orders.setdefault(algo, p["orders"])
+            budget = budget or f"{p['config']['total_steps'] // 1000}k steps"
+    env = envs_mjx.make("inventory")
     bs = baseline_report(env, log=log)
-    orders["base_stock"] = jax.jit(lambda q: _orders_along(env, base_stock_policy(env, bs["level"]), q))(first)
-    summary = {"held_out_sequence": list(map(str, test_labels[0])), "runs": rows,
+    first, label = _spike_window(env)
+    orders["base_stock"] = io.clean(jax.device_get(
+        jax.jit(lambda q: _orders_along(env, base_stock_policy(env, bs["level"]), q))(first)))
+    done = [a for a in algos if any(r["algo"] == a for r in rows)]
+    summary = {"held_out_sequence": list(map(str, label)), "runs": rows, "missing": missing, "budget": budget,
                "base_stock": {"level": bs["level"], "test_normalised": bs["test"]["normalised_return"],
                               "train_normalised": bs["train"]["normalised_return"]},
-               "algos": {}, "orders": io.clean(jax.device_get(orders))}
-    for algo in algos:
+               "algos": {}, "orders": orders}
+    for algo in done:
         v = [r["test_normalised"] for r in rows if r["algo"] == algo]
-        summary["algos"][algo] = {"test_normalised_mean": float(np.mean(v)), "test_normalised_std": float(np.std(v))}
+        summary["algos"][algo] = {"test_normalised_mean": float(np.mean(v)), "test_normalised_std": float(np.std(v)),
+                                  "test_normalised_per_seed": v, "seeds": [r["seed"] for r in rows if r["algo"] == algo]}
     io.write_json(os.path.join(out, "inventory.json"), summary)
-    io.write_csv(os.path.join(out, "inventory.csv"), rows)
-    names = list(algos) + ["base_stock"]
-    means = [summary["algos"][n]["test_normalised_mean"] for n in algos] + [bs["test"]["normalised_return"]]
-    stds = [summary["algos"][n]["test_normalised_std"] for n in algos] + [0.0]
+    io.write_csv(os.path.join(out, "inventory.csv"), rows,
+                 header=["algo", "seed", "test_normalised", "train_normalised", "test_return", "test_fill_rate",
+                         "test_mean_order"])
+    names = done + ["base_stock"]
+    means = [summary["algos"][n]["test_normalised_mean"] for n in done] + [bs["test"]["normalised_return"]]
+    stds = [summary["algos"][n]["test_normalised_std"] for n in done] + [0.0]
     plots.errorbar_plot(None, means, stds, os.path.join(out, "normalised_returns.png"),
                         ylabel="normalised return (held-out items)", labels=names,
-                        title="inventory: held-out items (error bars: std over seeds)")
-    plots.orders_plot(summary["orders"], os.path.join(out, "orders.png"),
-                      title=f"orders along held-out item {test_labels[0][0]} (days {test_labels[0][1]}+)")
+                        title=f"inventory: held-out items ({budget}; error bars: std over seeds)")
+    plots.orders_plot(orders, os.path.join(out, "orders.png"),
+                      title=f"orders along held-out item {label[0]}, days {label[1]}+ ({budget})\n"
+                            f"the held-out window with the largest spike; the first seed of each algorithm")
+    for algo, s in summary["algos"].items():
+        log(f"[inventory] {algo}: held-out normalised return {s['test_normalised_mean']:.3f} "
+            f"+- {s['test_normalised_std']:.3f} ({len(s['seeds'])} seeds)")
     log(f"[inventory] base-stock (S = {bs['level']:g}): held-out normalised return "
         f"{bs['test']['normalised_return']:.3f}; wrote {out}")
+    if missing:
+        log(f"[inventory] missing: {', '.join(missing)}")
     return summary

@@ -4,7 +4,6 @@ and writes ``ALGO/seed{S}.json`` + ``_actor.npz``; ``summarise_robustness`` aggr
 present (see ``rsjax.study`` and docs/results.md)."""
 from __future__ import annotations
 
-import json
 import os
 import time
 
@@ -13,41 +12,28 @@ import numpy as np
 
 from rsjax import io
 from rsjax.config import make_config, to_dict
-from rsjax.study.common import differing_fields, git_commit, progress, score_fn
+from rsjax.study.common import curve_of, finished_piece, git_commit, progress, score_fn, train_piece
 from rsjax.train import make_train
 
 ROBUSTNESS_ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
 
 
 def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_policies: int, episodes: int,
-                     mus, sigmas, eval_seed: int = 1234, fresh: bool = False, log=print):
-    """Train one (algorithm, seed), evaluate its last ``eval_policies`` policies, write the piece."""
-    from rsjax import checkpoint
-    from rsjax.run import run
-
-    import shutil
-
-    run_dir = os.path.join(work_dir, f"{cfg.algo}_seed{seed}")
+                     mus, sigmas, eval_seed: int = 1234, fresh: bool = False, run_name=None, log=print):
+    """Train one (algorithm, seed) in ``work_dir/run_name`` (default ``ALGO_seedS``), evaluate its
+    last ``eval_policies`` policies, write the piece."""
+    run_dir = os.path.join(work_dir, run_name or f"{cfg.algo}_seed{seed}")
     snap_dir = os.path.join(run_dir, "policies")
-    if fresh and os.path.isdir(run_dir):          # --force: the piece is retrained from scratch
-        shutil.rmtree(run_dir)
     keep = min(eval_policies, cfg.num_chunks)
     first_kept = cfg.num_chunks - keep
-    os.makedirs(snap_dir, exist_ok=True)
 
     def on_chunk(i, ts):
         if i >= first_kept:
+            os.makedirs(snap_dir, exist_ok=True)
             leaves = jax.tree_util.tree_leaves(jax.device_get(ts.agent.actor))
             np.savez(os.path.join(snap_dir, f"chunk{i + 1:05d}.npz"), *leaves)
 
-    resume = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) is not None
-    t0 = time.time()
-    done_before = 0.0
-    if resume:                                    # chunks of earlier processes (metrics.jsonl)
-        with open(os.path.join(run_dir, "metrics.jsonl")) as f:
-            done_before = sum(json.loads(ln).get("chunk_s", 0.0) for ln in f if ln.strip())
-    res = run(cfg, run_dir, seed, resume=resume, on_chunk=on_chunk, log=log)
-    train_s = done_before + (time.time() - t0)
+    res, train_s = train_piece(cfg, seed, run_dir, on_chunk=on_chunk, fresh=fresh, log=log)
     missing = [c for c in range(first_kept + 1, cfg.num_chunks + 1)
                if not os.path.exists(os.path.join(snap_dir, f"chunk{c:05d}.npz"))]
     if missing:
@@ -65,9 +51,7 @@ def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_pol
     eval_s = time.time() - t1
     log(f"[{cfg.env} {cfg.algo} seed {seed} eval] {keep} policies x {len(mus)}x{len(sigmas)} grid x "
         f"{episodes} episodes in {eval_s:.0f}s: grid average {per.mean():.1f}")
-    rows = res["metrics"]
-    curve = {k: [r.get(k) if r.get(k) is None or np.isfinite(r[k]) else None for r in rows]
-             for k in ("env_steps", "episode_return", "critic_loss", "alpha", "q_mean")}
+    curve = curve_of(res["metrics"])
     piece = {"env": cfg.env, "algo": cfg.algo, "seed": int(seed), "mu": list(mus), "sigma": list(sigmas),
              "scores": per.mean(axis=(0, 3)).tolist(), "per_policy": per.mean(axis=3).tolist(),
              "episode_std": per.std(axis=3).mean(axis=0).tolist(),
@@ -80,6 +64,11 @@ def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_pol
     np.savez_compressed(piece_path.replace(".json", "_actor.npz"), *final)
     io.write_json(piece_path, piece, indent=None)
     return piece
+
+
+def grid_settings(mus, sigmas, episodes, eval_policies, cfg) -> dict:
+    """The evaluation settings a grid piece records (and must match to be reused)."""
+    return {"mu": mus, "sigma": sigmas, "episodes": episodes, "kept_policies": min(eval_policies, cfg.num_chunks)}
 
 
 def robustness(*, env: str, out: str, algos=ROBUSTNESS_ALGOS, seeds=(0, 1, 2), overrides=None,
@@ -108,15 +97,7 @@ def robustness(*, env: str, out: str, algos=ROBUSTNESS_ALGOS, seeds=(0, 1, 2), o
     say = progress(f"{env} study", log)
     for n, (seed, algo) in enumerate(todo):
         path = os.path.join(out, algo, f"seed{seed}.json")
-        if os.path.exists(path) and not force:
-            rec = io.read_json(path)
-            diff = differing_fields(rec["config"], to_dict(cfgs[algo]))
-            diff += [k for k, v in (("mu", mus), ("sigma", sigmas), ("episodes", episodes),
-                                    ("kept_policies", min(eval_policies, cfgs[algo].num_chunks)))
-                     if rec.get(k) != v]
-            if diff:
-                raise ValueError(f"{path} was made with other settings ({', '.join(diff)}); "
-                                 "pass --force to redo it or use another --out")
+        if finished_piece(path, cfgs[algo], grid_settings(mus, sigmas, episodes, eval_policies, cfgs[algo]), force):
             log(f"[study] {algo} seed {seed}: found {path}, not retrained")
             continue
         log(f"[study] piece {n + 1}/{len(todo)}: {env} {algo} seed {seed}")
