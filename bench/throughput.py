@@ -1,19 +1,27 @@
-"""Training throughput of our full loop against SBX's SAC, measured in one run.
+"""Training throughput of our full loop against its peers and this machine's matmul floor, one run.
 
-    python bench/throughput.py [--steps 1000] [--peer-steps 2000] [--no-peer] [--json PATH]
+    python bench/throughput.py [--steps 1000] [--all] [--no-brax] [--no-sbx] [--json PATH]
 
-For SAC, RS-SAC K=16 (float32 target path), RS-SAC K=16 (bfloat16 target
-path), DR-SAC, PR-SAC and SC-SAC on Hopper-acc at the paper's setting (2x256 networks, batch 256, 1 env,
-one update per env step), it reports:
-  compile_s       time to compile init and the chunk function (and the prefill)
-  env_steps_per_s steady-state env steps/s of the whole jitted loop (physics,
-                  buffer, updates), timed over chunks after the first
-  updates_per_s   the same in gradient updates (equal here: UTD 1)
-  cost_vs_sac     seconds per update relative to our SAC in this run
-The peer reference is SBX's SAC on gymnasium's Hopper-v5 with the same network
-size, batch and update ratio, run in its own virtual environment
-(``bench/peer_sbx.py``, created on first use; not a test dependency).
-Figures go to stdout and to bench/results/throughput.json.
+In one command, one after the other on the same machine:
+
+- **floor**: best-of-5 timings of the matmuls a SAC update is made of, and the
+  floor they imply (``floor_model``): a SAC update (2x256, batch 256) is 16
+  matmuls of 256 rows (target, critic forward/backward, actor forward/backward,
+  the critic's input gradients) in float32; RS-SAC adds three 4096-row
+  matmuls (actor and twin critic on K x 256 = 4,096 rows) with bfloat16 inputs.
+- **ours**: steady-state env steps/s of the whole jitted loop (physics, buffer,
+  updates) on Hopper-acc, timed over chunks after a warm-up chunk: SAC and
+  RS-SAC K=16 at the paper's setting (1 env, one update per env step), SAC at
+  brax's setting (16 envs, 16 updates per 16-env step); ``--all`` adds the
+  float32 RS-SAC target path, DR-, PR- and SC-SAC.
+- **peers**: brax's own SAC trainer at its setting on brax's MJX hopper
+  (``bench/peer_brax.py``, a fresh process), SBX's SAC on gymnasium's Hopper-v5
+  at the paper's setting (``bench/peer_sbx.py``, its own venv).
+
+Every figure is reported as a ratio: to brax at brax's setting, to SBX at the
+paper's, and ms per update to the floor. Printed and saved to
+bench/results/throughput.json. Runs unchanged on a GPU (``pip install -e
+'.[cuda]'``), where the floor is that device's matmul timings.
 """
 from __future__ import annotations
 
@@ -21,14 +29,19 @@ import argparse
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
+PAPER = dict(hidden=(256, 256), batch_size=256, num_envs=1, updates_per_step=1, learning_starts=1000)
+BRAX_SETTING = dict(PAPER, num_envs=16, updates_per_step=16, learning_starts=1024)
+
 
 def measure(cfg_kwargs, timed_steps: int, chunk_steps: int, seed: int = 0) -> dict:
+    """Compile time and steady-state env steps/s of ``make_train(cfg)``'s chunk loop."""
     import jax
 
     from rsjax.config import make_config
@@ -58,56 +71,123 @@ def measure(cfg_kwargs, timed_steps: int, chunk_steps: int, seed: int = 0) -> di
             "ms_per_update": round(1e3 * dt / updates, 3), "final_critic_loss": float(m["critic_loss"])}
 
 
+def _best_ms(f, *args, n=50, rounds=5) -> float:
+    import jax
+    jax.block_until_ready(f(*args))
+    best = float("inf")
+    for _ in range(rounds):
+        t = time.perf_counter()
+        for _ in range(n):
+            r = f(*args)
+        jax.block_until_ready(r)
+        best = min(best, (time.perf_counter() - t) / n)
+    return round(best * 1e3, 4)
+
+
+def matmul_floor() -> dict:
+    """ms of a (rows x 256) @ (256 x 256) matmul, float32 and bfloat16-input/float32-accumulate."""
+    import jax
+    import jax.numpy as jnp
+
+    w = jax.random.normal(jax.random.PRNGKey(1), (256, 256))
+    f32 = jax.jit(lambda x, w: x @ w)
+    bf16 = jax.jit(lambda x, w: jnp.dot(x, w, preferred_element_type=jnp.float32))
+    out = {}
+    for rows in (256, 4096):
+        x = jax.random.normal(jax.random.PRNGKey(0), (rows, 256))
+        out[f"f32_{rows}_ms"] = _best_ms(f32, x, w)
+        out[f"bf16_{rows}_ms"] = _best_ms(bf16, x.astype(jnp.bfloat16), w.astype(jnp.bfloat16))
+    return out
+
+
+def floor_model(mm: dict) -> dict:
+    """ms per update if the update were nothing but its large matmuls (see the module docstring)."""
+    sac = 16 * mm["f32_256_ms"]
+    return {"sac_ms": round(sac, 3), "rs_sac_k16_bf16_ms": round(sac + 3 * mm["bf16_4096_ms"], 3),
+            "rs_sac_k16_f32_ms": round(sac + 3 * mm["f32_4096_ms"], 3)}
+
+
+def run_brax(steps: int) -> dict:
+    """brax's trainer in a fresh process (its own compile cache state, the shim installed there)."""
+    cmd = [sys.executable, os.path.join(HERE, "peer_brax.py"), "--steps", str(steps)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"bench/peer_brax.py failed (rc={proc.returncode}):\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--env", default="hopper_acc")
-    p.add_argument("--steps", type=int, default=1000, help="timed env steps per variant (default 1000)")
+    p.add_argument("--steps", type=int, default=1000, help="timed env steps per variant at 1 env (default 1000)")
     p.add_argument("--chunk-steps", type=int, default=250)
-    p.add_argument("--peer-steps", type=int, default=2000, help="timed steps for SBX (default 2000)")
-    p.add_argument("--no-peer", action="store_true", help="skip the SBX reference")
+    p.add_argument("--all", action="store_true", help="also the float32 RS-SAC path, DR-, PR- and SC-SAC")
+    p.add_argument("--brax-steps", type=int, default=6000, help="env steps per timed brax epoch")
+    p.add_argument("--sbx-steps", type=int, default=2000, help="timed steps for SBX")
+    p.add_argument("--no-brax", action="store_true")
+    p.add_argument("--no-sbx", action="store_true")
     p.add_argument("--json", default=os.path.join(HERE, "results", "throughput.json"))
     a = p.parse_args(argv)
-    os.environ.setdefault("JAX_PLATFORMS", "cpu")
     import jax
 
-    base = dict(env=a.env, hidden=(256, 256), batch_size=256, num_envs=1, updates_per_step=1,
-                learning_starts=1000)
+    t_start = time.time()
+    mm = matmul_floor()
+    floor = floor_model(mm)
+    print("matmul ms: " + ", ".join(f"{k} {v}" for k, v in mm.items()), flush=True)
     variants = {
-        "sac": dict(algo="sac"),
-        "rs_sac_k16_f32": dict(algo="rs_sac", K=16, target_dtype="float32"),
-        "rs_sac_k16_bf16": dict(algo="rs_sac", K=16, target_dtype="bfloat16"),
-        "dr_sac": dict(algo="dr_sac"),
-        "pr_sac": dict(algo="pr_sac"),
-        "sc_sac": dict(algo="sc_sac"),
+        "sac": dict(PAPER, algo="sac"),
+        "rs_sac_k16_bf16": dict(PAPER, algo="rs_sac", K=16, target_dtype="bfloat16"),
+        "sac_brax_setting": dict(BRAX_SETTING, algo="sac"),
     }
-    results = {}
+    if a.all:
+        variants.update({"rs_sac_k16_f32": dict(PAPER, algo="rs_sac", K=16, target_dtype="float32"),
+                         "dr_sac": dict(PAPER, algo="dr_sac"), "pr_sac": dict(PAPER, algo="pr_sac"),
+                         "sc_sac": dict(PAPER, algo="sc_sac")})
+    ours = {}
     for name, kw in variants.items():
-        r = measure({**base, **kw}, a.steps, a.chunk_steps)
-        results[name] = r
+        brax_like = kw["num_envs"] > 1
+        scale = 4 if brax_like else 1        # 16 envs run 16x the steps per iteration
+        r = measure({**kw, "env": a.env}, scale * a.steps, scale * a.chunk_steps)
+        r["settings"] = dict(kw)
+        ours[name] = r
         print(f"{name:18s} compile {r['compile_s']:6.1f}s | {r['env_steps_per_s']:7.1f} env steps/s "
-              f"| {r['ms_per_update']:6.2f} ms/update", flush=True)
-    sac_ms = results["sac"]["ms_per_update"]
-    for r in results.values():
+              f"| {r['ms_per_update']:6.3f} ms/update", flush=True)
+    out = {"bench": "throughput", "env": a.env, "jax": jax.__version__, "device": str(jax.devices()[0]),
+           "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+           "time": time.strftime("%Y-%m-%d %H:%M:%S"), "matmul_ms": mm, "floor_ms_per_update": floor,
+           "ours": ours, "ratios": {}}
+    ratios = out["ratios"]
+    sac_ms = ours["sac"]["ms_per_update"]
+    for k, r in ours.items():
         r["cost_vs_sac"] = round(r["ms_per_update"] / sac_ms, 3)
-    out = {"bench": "throughput", "env": a.env, "settings": {**base, "timed_steps": a.steps},
-           "jax": jax.__version__, "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
-           "time": time.strftime("%Y-%m-%d %H:%M:%S"), "ours": results}
-    if not a.no_peer:
+    ratios["sac_vs_floor"] = round(ours["sac"]["ms_per_update"] / floor["sac_ms"], 3)
+    ratios["rs_sac_k16_bf16_vs_floor"] = round(ours["rs_sac_k16_bf16"]["ms_per_update"]
+                                               / floor["rs_sac_k16_bf16_ms"], 3)
+    if "rs_sac_k16_f32" in ours:
+        ratios["rs_sac_k16_f32_vs_floor"] = round(ours["rs_sac_k16_f32"]["ms_per_update"]
+                                                  / floor["rs_sac_k16_f32_ms"], 3)
+    if not a.no_brax:
+        out["peer_brax"] = run_brax(a.brax_steps)
+        ratios["sac_brax_setting_vs_brax"] = round(ours["sac_brax_setting"]["env_steps_per_s"]
+                                                   / out["peer_brax"]["env_steps_per_s"], 3)
+        print(f"{'brax sac (peer)':18s} {out['peer_brax']['env_steps_per_s']:7.1f} env steps/s "
+              f"(epochs {out['peer_brax']['epoch_sps']})", flush=True)
+    if not a.no_sbx:
         from bench.peer_sbx import run_peer
-        peer = run_peer(steps=a.peer_steps, json_path=None)
+        peer = run_peer(steps=a.sbx_steps, json_path=None)
         out["peer_sbx"] = {k: peer.get(k) for k in ("env_id", "env_steps_per_s", "compile_s", "versions",
                                                     "settings") if k in peer}
-        sbx = peer["env_steps_per_s"]
-        out["ratios"] = {f"{k}_vs_sbx_steps_per_s": round(v["env_steps_per_s"] / sbx, 3)
-                         for k, v in results.items()}
-        print(f"{'sbx_sac (peer)':18s} {sbx:7.1f} env steps/s on {peer.get('env_id')}")
-    for k, v in results.items():
-        print(f"{k:18s} cost per update vs our SAC: {v['cost_vs_sac']:.2f}x"
-              + (f" | steps/s vs SBX: {out['ratios'][k + '_vs_sbx_steps_per_s']:.2f}x" if "ratios" in out else ""))
+        for k in ours:
+            if ours[k]["settings"]["num_envs"] == 1:
+                ratios[f"{k}_vs_sbx"] = round(ours[k]["env_steps_per_s"] / peer["env_steps_per_s"], 3)
+        print(f"{'sbx sac (peer)':18s} {peer['env_steps_per_s']:7.1f} env steps/s on {peer.get('env_id')}")
+    out["wall_s"] = round(time.time() - t_start, 1)
+    print("floor ms/update: " + ", ".join(f"{k} {v}" for k, v in floor.items()))
+    for k, v in ratios.items():
+        print(f"{k:32s} {v:.3f}x")
     os.makedirs(os.path.dirname(a.json), exist_ok=True)
     with open(a.json, "w") as f:
         json.dump(out, f, indent=1)
-    print(json.dumps(out))
 
 
 if __name__ == "__main__":
