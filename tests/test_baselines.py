@@ -200,11 +200,13 @@ def test_dr_train_state_holds_per_env_params_that_change(runs):
     assert np.all(np.asarray(sac_p.mu) == 0.0) and np.all(np.asarray(sac_p.sigma) == np.float32(0.2))
 
 
-def test_dr_nan_range_falls_back_to_the_task():
+def test_dr_nan_range_is_filled_once_by_make_config_and_refused_after():
     env = envs_mjx.make("point_acc")
-    cfg = make_config(env="point_acc", algo="sac")           # NaN range
-    (ml, mh), (sl, sh) = dr.dr_range(cfg, env)
+    (ml, mh), (sl, sh) = dr.dr_range(make_config(env="point_acc", algo="dr_sac"))
     assert (float(ml), float(sl)) == tuple(np.float32(env.dr_low)) and float(mh) == np.float32(env.dr_high[0])
+    nan_cfg = make_config(env="point_acc", algo="sac").replace(algo="dr_sac")   # NaN range, not filled
+    with pytest.raises(ValueError, match="dr_sac: dr_mu_low is NaN"):
+        make_train(nan_cfg)
 
 
 # ----------------------------------------------------------------------------- PR-SAC

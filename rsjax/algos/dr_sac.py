@@ -3,8 +3,10 @@
 
     (mu, sigma) ~ U[dr_mu_low, dr_mu_high] x U[dr_sigma_low, dr_sigma_high]   at every reset
 
-The range is the config's ``dr_*`` leaves; a NaN means the task's range.
-Evaluation does not use this: it resets with fixed (mu, sigma).
+The range is the config's ``dr_*`` leaves; ``make_config`` fills the ones left
+out (NaN) with the task's range, the one place that rule lives; a dr_sac config
+that still holds a NaN bound is refused (``check``). Evaluation does not use
+this: it resets with fixed (mu, sigma).
 """
 from __future__ import annotations
 
@@ -17,22 +19,26 @@ from rsjax.variant import Variant
 FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
 
 
-def dr_range(cfg, env):
+def check(cfg):
+    """SAC-type (beta = 0) and a DR range without NaN (``make_config`` fills the task's)."""
+    check_beta_zero(cfg)
+    for name in FIELDS:
+        v = getattr(cfg, name)
+        if not isinstance(v, jax.core.Tracer) and bool(jnp.any(jnp.isnan(jnp.asarray(v, jnp.float32)))):
+            raise ValueError(f"dr_sac: {name} is NaN; build the config with make_config (which fills "
+                             "the task's DR range) or give all four bounds")
+
+
+def dr_range(cfg):
     """((mu_low, mu_high), (sigma_low, sigma_high)) as float32 arrays (traceable)."""
-    (mu_lo, sig_lo), (mu_hi, sig_hi) = env.dr_low, env.dr_high
-
-    def pick(v, default):
-        v = jnp.asarray(v, jnp.float32)
-        return jnp.where(jnp.isnan(v), jnp.float32(default), v)
-
-    return ((pick(cfg.dr_mu_low, mu_lo), pick(cfg.dr_mu_high, mu_hi)),
-            (pick(cfg.dr_sigma_low, sig_lo), pick(cfg.dr_sigma_high, sig_hi)))
+    f = lambda v: jnp.asarray(v, jnp.float32)         # noqa: E731
+    return (f(cfg.dr_mu_low), f(cfg.dr_mu_high)), (f(cfg.dr_sigma_low), f(cfg.dr_sigma_high))
 
 
 def make_sampler(cfg, env):
     """``sample_params(key, params) -> params`` with (mu, sigma) ~ U(mu range) x U(sigma range);
     every other field of the task's params pytree is kept."""
-    (mu_lo, mu_hi), (sig_lo, sig_hi) = dr_range(cfg, env)
+    (mu_lo, mu_hi), (sig_lo, sig_hi) = dr_range(cfg)
 
     def sample_params(key, params):
         k_mu, k_sigma = jax.random.split(key)
@@ -44,4 +50,4 @@ def make_sampler(cfg, env):
 
 
 DR_SAC = Variant(name="dr_sac", summary="SAC with (mu, sigma) drawn per episode from --dr-mu x --dr-sigma",
-                 defaults=SAC_DEFAULTS, check=check_beta_zero, fields=FIELDS, context_sampler=make_sampler)
+                 defaults=SAC_DEFAULTS, check=check, fields=FIELDS, context_sampler=make_sampler)
