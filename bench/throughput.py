@@ -1,6 +1,6 @@
 """Training throughput of our full loop against its peers and this machine's matmul floor, one run.
 
-    python bench/throughput.py [--steps 1000] [--all] [--no-brax] [--no-sbx] [--json PATH]
+    python bench/throughput.py [--steps 1000] [--all] [--no-brax] [--no-sbx] [--updates-only] [--json PATH]
 
 In one command, one after the other on the same machine:
 
@@ -9,6 +9,9 @@ In one command, one after the other on the same machine:
   matmuls of 256 rows (target, critic forward/backward, actor forward/backward,
   the critic's input gradients) in float32; RS-SAC adds three 4096-row
   matmuls (actor and twin critic on K x 256 = 4,096 rows) with bfloat16 inputs.
+- **bare updates**: ms of one update alone (SAC, RS-SAC K=16 in both target
+  precisions; no physics, no buffer), 200 in one jitted scan on a fixed
+  batch, against the floor (``--updates-only`` stops here);
 - **ours**: steady-state env steps/s of the whole jitted loop (physics, buffer,
   updates) on Hopper-acc, timed over chunks after a warm-up chunk: SAC and
   RS-SAC K=16 at the paper's setting (1 env, one update per env step), SAC at
@@ -71,6 +74,29 @@ def measure(cfg_kwargs, timed_steps: int, chunk_steps: int, seed: int = 0) -> di
             "ms_per_update": round(1e3 * dt / updates, 3), "final_critic_loss": float(m["critic_loss"])}
 
 
+def measure_update(cfg_kwargs, n: int = 200, seed: int = 0) -> dict:
+    """ms of the bare update (critic, actor, temperature, Polyak; no physics, no buffer), ``n``
+    updates on one fixed batch in one jitted ``lax.scan``: what the matmul floor bounds."""
+    import jax
+
+    from rsjax import replay, sac
+    from rsjax.config import make_config
+    from rsjax.train import make_train
+
+    cfg = make_config(**cfg_kwargs, total_steps=cfg_kwargs["learning_starts"] + 1000)
+    train = make_train(cfg)
+    ts = jax.jit(train.init)(jax.random.PRNGKey(seed))
+    batch = replay.sample(ts.buffer, jax.random.PRNGKey(1), cfg.batch_size)
+
+    def updates(agent, key):
+        step = lambda a, k: (sac.update(train.nets, train.variant, a, batch, k, cfg, train.env, ts.extra)[0], None)  # noqa: E731
+        return jax.lax.scan(step, agent, jax.random.split(key, n))[0]
+
+    f = jax.jit(updates)
+    ms = _best_ms(f, ts.agent, jax.random.PRNGKey(2), n=1, rounds=5) / n
+    return {"bare_update_ms": round(ms, 4)}
+
+
 def _best_ms(f, *args, n=50, rounds=5) -> float:
     import jax
     jax.block_until_ready(f(*args))
@@ -126,6 +152,8 @@ def main(argv=None):
     p.add_argument("--sbx-steps", type=int, default=2000, help="timed steps for SBX")
     p.add_argument("--no-brax", action="store_true")
     p.add_argument("--no-sbx", action="store_true")
+    p.add_argument("--updates-only", action="store_true",
+                   help="only the floor and the bare updates of SAC and RS-SAC (a minute or two)")
     p.add_argument("--json", default=os.path.join(HERE, "results", "throughput.json"))
     a = p.parse_args(argv)
     import jax
@@ -134,6 +162,26 @@ def main(argv=None):
     mm = matmul_floor()
     floor = floor_model(mm)
     print("matmul ms: " + ", ".join(f"{k} {v}" for k, v in mm.items()), flush=True)
+    bare = {name: measure_update(dict(kw, env=a.env)) for name, kw in
+            (("sac", dict(PAPER, algo="sac")), ("rs_sac_k16_bf16", dict(PAPER, algo="rs_sac", K=16)),
+             ("rs_sac_k16_f32", dict(PAPER, algo="rs_sac", K=16, target_dtype="float32")))}
+    bare_ratio = {"sac_update_vs_floor": bare["sac"]["bare_update_ms"] / floor["sac_ms"],
+                  "rs_sac_k16_bf16_update_vs_floor": bare["rs_sac_k16_bf16"]["bare_update_ms"]
+                  / floor["rs_sac_k16_bf16_ms"],
+                  "rs_sac_k16_f32_update_vs_floor": bare["rs_sac_k16_f32"]["bare_update_ms"]
+                  / floor["rs_sac_k16_f32_ms"]}
+    for k, v in bare.items():
+        print(f"bare update {k:18s} {v['bare_update_ms']:.3f} ms", flush=True)
+    if a.updates_only:
+        out = {"bench": "throughput --updates-only", "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+               "device": str(jax.devices()[0]), "matmul_ms": mm, "floor_ms_per_update": floor,
+               "bare_update": bare, "ratios": {k: round(v, 3) for k, v in bare_ratio.items()}}
+        for k, v in out["ratios"].items():
+            print(f"{k:32s} {v:.3f}x")
+        path = a.json.replace(".json", "_updates.json")
+        with open(path, "w") as f:
+            json.dump(out, f, indent=1)
+        return
     variants = {
         "sac": dict(PAPER, algo="sac"),
         "rs_sac_k16_bf16": dict(PAPER, algo="rs_sac", K=16, target_dtype="bfloat16"),
@@ -155,7 +203,7 @@ def main(argv=None):
     out = {"bench": "throughput", "env": a.env, "jax": jax.__version__, "device": str(jax.devices()[0]),
            "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
            "time": time.strftime("%Y-%m-%d %H:%M:%S"), "matmul_ms": mm, "floor_ms_per_update": floor,
-           "ours": ours, "ratios": {}}
+           "bare_update": bare, "ours": ours, "ratios": {k: round(v, 3) for k, v in bare_ratio.items()}}
     ratios = out["ratios"]
     sac_ms = ours["sac"]["ms_per_update"]
     for k, r in ours.items():
