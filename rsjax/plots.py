@@ -95,7 +95,9 @@ def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir, subtitle="")
     errorbar_plot(None, [summary["algos"][a]["grid_average_mean"] for a in algos],
                   [summary["algos"][a]["grid_average_std"] for a in algos],
                   os.path.join(out_dir, "grid_average.png"), ylabel="grid-average return",
-                  title=f"grid average (error bars: std over seeds){sub}", labels=algos)
+                  title=f"grid average (error bars: std over seeds){sub}",
+                  labels=[f"{a}\n({len(summary['algos'][a]['seeds'])} seed"
+                          f"{'s' * (len(summary['algos'][a]['seeds']) != 1)})" for a in algos])
     fig, axes = plt.subplots(1, len(fixed_mu), figsize=(4 * len(fixed_mu), 3.3), squeeze=False)
     for ax, mu in zip(axes[0], fixed_mu):
         i = list(mus).index(mu)
