@@ -51,10 +51,9 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs_mjx.base import ContextParams, Env, EnvState, StepOut
-from envs_mjx.brax_utils import make_brax_env, obs_size, set_solver
+from envs_mjx.brax_utils import SOLVER, make_brax_env, obs_size, set_solver
 from envs_mjx.specs import ANT_CROSS
 
-SOLVER = (4, 4)       # Newton iterations / line-search iterations (the XML: 4 / 50; brax's MJX Ant: 1 / 4)
 OBSTACLE_X = 2.0
 OBSTACLE_RADIUS = 0.5
 (Y_LOW,), (Y_HIGH,) = ANT_CROSS.context.low, ANT_CROSS.context.high      # -0.4, 0.4
@@ -159,7 +158,6 @@ class AntCrossEnv(Env, task_spec=ANT_CROSS):     # context bounds, eval grid, DR
         return nstate, StepOut(next_obs=obs, reward=reward.astype(jnp.float32),
                                terminated=terminated.astype(jnp.float32),
                                truncated=truncated.astype(jnp.float32), info=info)
-
 
 
 def make_ant_cross(**kwargs) -> AntCrossEnv:

@@ -90,6 +90,13 @@ class BraxTask(Task):
         return s, s.obs, s.reward, s.metrics["x_velocity"], s.done
 
 
+# Newton iterations / line-search iterations of every MJX task (docs/envs_tasks.md, solver caps): their
+# XMLs say 4 / 50, which under vmap is 3.1x (Ant), 4.3x (HalfCheetah) and 4.4x (Hopper) slower per
+# physics step than 4 / 4 with the same one-step accuracy; Hopper-acc's whole episodes were
+# bit-identical at 4 / 4 and 4 / 50 (bench/solver_fidelity.py).
+SOLVER = (4, 4)
+
+
 def set_solver(brax_env, iterations: int, ls_iterations: int):
     """Set the MJX model's solver iteration caps in place (its mj_model copy is left alone)."""
     brax_env.sys = brax_env.sys.tree_replace({"opt.iterations": int(iterations),

@@ -13,10 +13,8 @@ Details, the solver measurements and the other tasks: docs/envs_tasks.md.
 """
 from __future__ import annotations
 
-from envs_mjx.brax_utils import BraxTask, make_brax_env, mujoco_warnings_to_python, set_solver
+from envs_mjx.brax_utils import SOLVER, BraxTask, make_brax_env, mujoco_warnings_to_python, set_solver
 from envs_mjx.lead_car import LeadCarEnv
-
-SOLVER = (4, 4)       # Newton iterations / line-search iterations (the XML's 4 / 50 is ~4x slower under vmap)
 
 
 def make_halfcheetah_acc(max_steps: int = 500, solver_iterations: int = SOLVER[0], ls_iterations: int = SOLVER[1],

@@ -9,10 +9,8 @@ and why.
 """
 from __future__ import annotations
 
-from envs_mjx.brax_utils import BraxTask, make_brax_env, set_solver
+from envs_mjx.brax_utils import SOLVER, BraxTask, make_brax_env, set_solver
 from envs_mjx.lead_car import LeadCarEnv
-
-SOLVER = (4, 4)       # Newton iterations / line-search iterations (hopper.xml: 4 / 50; docs/envs_tasks.md)
 
 
 def make_hopper_acc(max_steps: int = 500, solver_iterations: int = SOLVER[0], ls_iterations: int = SOLVER[1],
