@@ -50,8 +50,9 @@ Context process and the two modes (``InventoryParams``, a pytree of arrays):
 
 - ``replay = 0`` (training simulator, the default): every reset samples one of
   the 50 training items and a start day uniformly, and the episode replays that
-  item's demand from ``start``; the 3 days before ``start`` are the initial
-  context, so ``start`` is uniform on {3, ..., T - 100}.
+  item's demand from ``start``; days start-2 .. start are the first context
+  and the last observation shows day start + 100, so ``start`` is uniform on
+  {3, ..., T - 101}.
 - ``replay = 1``: the episode replays ``sequence`` (any (T,) normalised demand
   array, e.g. a held-out item) from the given ``start``; ``test_params()`` /
   ``train_params()`` stack every item's fixed windows (days 3, 103, 203) so

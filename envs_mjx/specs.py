@@ -56,7 +56,8 @@ ANT_CROSS = TaskSpec(
     eval_mu=(-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3), eval_sigma=(0.2, 0.3, 0.4, 0.5, 0.6, 0.7),
     context=ContextSpec(idx=(-1,), low=(-0.4,), high=(0.4,)))
 
-# Inventory: the context is the last 3 demands, the last 3 entries, in [0, cap]. mu = sigma = 0 is the
+# Inventory: the context is the demands of days t-2, t-1, t, the last 3 entries, in [0, cap] (cap: inf by
+# default; the RS target perturbs the newest only, InventoryEnv.perturb_idx). mu = sigma = 0 is the
 # pure historical replay; the evaluation grid (demand level 0.5x to 1.5x; day-level noise) and the
 # DR-SAC range are ours (the paper gives none for this task).
 INVENTORY = TaskSpec(

@@ -11,8 +11,9 @@ Defaults are the paper's values (docs/method.md) except the budget fields
 (``total_steps``, ``learning_starts``, ``buffer_size``), sized for a few
 minutes on a 2-core CPU; ``paper_config`` (or the CLI's ``--paper``) gives the
 paper's budget. ``mu``/``sigma`` left out become the task's nominal context
-process and the DR range the task's (``envs_mjx.spec``); a DR bound of NaN
-means "the task's" (written as null in JSON).
+process and the DR range the task's (``envs_mjx.spec``): ``make_config`` fills
+a DR bound left out (NaN, written as null in JSON) with the task's for an
+algorithm that reads the range, and ``validate`` refuses one still NaN there.
 """
 from __future__ import annotations
 
@@ -145,9 +146,12 @@ def validate(cfg: Config) -> Config:
             arr = _array(name, v)
             if arr is None:
                 continue
-            if name in DR_FIELDS:                       # NaN: the task's range
+            if name in DR_FIELDS:       # NaN: "the task's", filled by make_config for an algorithm that reads it
                 if np.any(np.isinf(arr)):
                     raise ValueError(f"{name} must be finite (or NaN for the task's default), got {v!r}")
+                if name in variant.fields and np.any(np.isnan(arr)):
+                    raise ValueError(f"{cfg.algo}: {name} is NaN; build the config with make_config (which "
+                                     "fills the task's DR range) or give all four bounds")
                 continue
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} must be finite, got {v!r}")

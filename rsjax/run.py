@@ -31,11 +31,11 @@ import time
 import jax
 
 from rsjax import checkpoint, io, plots
-from rsjax.config import STATIC_FIELDS, Config, from_dict, to_dict
+from rsjax.config import STATIC_FIELDS, Config, from_dict, to_dict, validate
 from rsjax.train import Trainer, make_train
 
 _PROGRAMS: collections.OrderedDict = collections.OrderedDict()
-_KEEP_PROGRAMS = 4
+_KEEP_PROGRAMS = 8          # a five-algorithm study's programs and a few more
 
 
 def programs(cfg: Config) -> tuple[Trainer, object, object]:
@@ -43,8 +43,12 @@ def programs(cfg: Config) -> tuple[Trainer, object, object]:
 
     The tunable fields are arguments of both programs, so every config with the same
     static fields (a study's seeds, a resumed run, a second ``run`` in a notebook) reuses
-    the programs compiled for the first; the last few are kept.
+    the programs compiled for the first; the last eight are kept. ``cfg`` is validated
+    on every call (a reused program skips ``make_train``'s validation). The trainer is
+    the one built for the first such config: its env and networks are those of every
+    config with these static fields, and its functions take the config as an argument.
     """
+    validate(cfg)
     key = tuple(getattr(cfg, n) for n in STATIC_FIELDS)
     if key not in _PROGRAMS:
         train = make_train(cfg)
@@ -89,15 +93,20 @@ def restore_run(run_dir: str, log=print):
     """(config, seed, trainer, train state) of the newest intact checkpoint of a run folder;
     a damaged newer checkpoint is skipped with a warning (``checkpoint.restore``)."""
     cfg, seed = load_run_config(run_dir)
-    trainer = make_train(cfg)
-    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(seed))
+    trainer = programs(cfg)[0]
+    return cfg, seed, trainer, _restore(run_dir, trainer.init, cfg, seed, log)
+
+
+def _restore(run_dir, init, cfg, seed, log):
+    """The train state of the newest intact checkpoint; damaged newer ones skipped with a warning."""
+    template = jax.eval_shape(init, jax.random.PRNGKey(seed))
     ts, meta = checkpoint.restore(os.path.join(run_dir, "checkpoints"), template, cfg, seed)
     for why in meta["skipped"]:
         log(f"warning: skipped a damaged checkpoint: {why}")
-    return cfg, seed, trainer, ts
+    return ts
 
 
-def _read_metrics(path: str, upto_chunk: int, log):
+def read_metrics(path: str, upto_chunk: int, log):
     """The rows of chunks <= upto_chunk; a corrupt line is dropped with one warning."""
     rows = []
     if os.path.exists(path):
@@ -162,12 +171,9 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
     steps_per_chunk = cfg.chunk_iters * cfg.num_envs
     t0 = time.time()
     if resume:
-        template = jax.eval_shape(init, jax.random.PRNGKey(seed))
-        ts, meta = checkpoint.restore(ckpt_dir, template, cfg, seed)
-        for why in meta["skipped"]:
-            log(f"warning: skipped a damaged checkpoint: {why}")
+        ts = _restore(out_dir, init, cfg, seed, log)
         start = int(ts.chunk)
-        rows = _read_metrics(metrics_path, start, log)
+        rows = read_metrics(metrics_path, start, log)
         if start >= cfg.num_chunks:
             say(f"{out_dir} is complete: env step {int(ts.env_steps)}/{cfg.total_steps}; nothing to resume")
         else:

@@ -96,6 +96,8 @@ def test_resume_equals_uninterrupted(tmp_path, small_kwargs):
     # the three runs (and any other run of SMALL's static fields) shared one compile
     _, init, chunk = programs(cfg.replace(beta=0.1))
     assert init._cache_size() == 1 and chunk._cache_size() == 1
+    with pytest.raises(ValueError, match="beta must be in"):     # a reused program still validates
+        programs(cfg.replace(beta=1.5))
 
 
 def test_checkpoint_of_other_config_or_corrupt_is_refused(learned_run, tmp_path):

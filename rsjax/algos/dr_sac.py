@@ -4,8 +4,8 @@
     (mu, sigma) ~ U[dr_mu_low, dr_mu_high] x U[dr_sigma_low, dr_sigma_high]   at every reset
 
 The range is the config's ``dr_*`` leaves; ``make_config`` fills the ones left
-out (NaN) with the task's range, the one place that rule lives; a dr_sac config
-that still holds a NaN bound is refused (``check``). Evaluation does not use
+out (NaN) with the task's range, the one place that rule lives; ``validate``
+refuses a dr_sac config that still holds a NaN bound. Evaluation does not use
 this: it resets with fixed (mu, sigma).
 """
 from __future__ import annotations
@@ -17,16 +17,6 @@ from rsjax.algos.rs_sac import SAC_DEFAULTS, check_beta_zero
 from rsjax.variant import Variant
 
 FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
-
-
-def check(cfg):
-    """SAC-type (beta = 0) and a DR range without NaN (``make_config`` fills the task's)."""
-    check_beta_zero(cfg)
-    for name in FIELDS:
-        v = getattr(cfg, name)
-        if not isinstance(v, jax.core.Tracer) and bool(jnp.any(jnp.isnan(jnp.asarray(v, jnp.float32)))):
-            raise ValueError(f"dr_sac: {name} is NaN; build the config with make_config (which fills "
-                             "the task's DR range) or give all four bounds")
 
 
 def dr_range(cfg):
@@ -50,4 +40,4 @@ def make_sampler(cfg, env):
 
 
 DR_SAC = Variant(name="dr_sac", summary="SAC with (mu, sigma) drawn per episode from --dr-mu x --dr-sigma",
-                 defaults=SAC_DEFAULTS, check=check, fields=FIELDS, context_sampler=make_sampler)
+                 defaults=SAC_DEFAULTS, check=check_beta_zero, fields=FIELDS, context_sampler=make_sampler)

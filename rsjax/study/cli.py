@@ -75,7 +75,7 @@ def main(argv=None):
             return robustness(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, **grid, **common)
         return ablation_c(env=a.env, c_values=a.c or ABLATION_C, **grid, **common)
     except Interrupted as e:
-        print(f"{e}; finished pieces are kept: run the same command again to continue", file=sys.stderr)
+        print(f"{e}; finished pieces are kept: run the same command again (without --force) to continue", file=sys.stderr)
         sys.exit(128 + e.signum)
     except (ValueError, RuntimeError, TrainingDiverged) as e:       # (CheckpointError is a RuntimeError)
         sys.exit(f"error: {e}")

@@ -2,7 +2,6 @@
 finished piece, scoring policies on a (mu, sigma) grid, the code version of a result."""
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
@@ -31,15 +30,15 @@ def train_piece(cfg, seed: int, run_dir: str, *, on_chunk=None, fresh: bool = Fa
     (``fresh``: the folder is removed first). Returns (run result, training seconds over every
     process that worked on it)."""
     from rsjax import checkpoint
-    from rsjax.run import run
+    from rsjax.run import read_metrics, run
 
     if fresh and os.path.isdir(run_dir):
         shutil.rmtree(run_dir)
-    resume = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) is not None
-    done_before = 0.0
-    if resume:                                    # chunks of earlier processes (metrics.jsonl)
-        with open(os.path.join(run_dir, "metrics.jsonl")) as f:
-            done_before = sum(json.loads(ln).get("chunk_s", 0.0) for ln in f if ln.strip())
+    last = checkpoint.latest_step(os.path.join(run_dir, "checkpoints"))
+    resume = last is not None
+    # the chunks of earlier processes up to the checkpoint this one resumes from (a damaged line is skipped)
+    done_before = sum(r.get("chunk_s", 0.0) for r in read_metrics(os.path.join(run_dir, "metrics.jsonl"), last,
+                                                                 log=lambda *_: None)) if resume else 0.0
     t0 = time.time()
     res = run(cfg, run_dir, seed, resume=resume, on_chunk=on_chunk, log=log)
     return res, done_before + (time.time() - t0)

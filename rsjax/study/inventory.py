@@ -15,7 +15,7 @@ from rsjax import io
 from rsjax.config import make_config, to_dict
 from rsjax.rollout import rollout
 from rsjax.study.common import curve_of, finished_piece, git_commit, progress, train_piece
-from rsjax.train import make_train
+from rsjax.run import programs
 
 
 INVENTORY_ALGOS = ("sac", "rs_sac", "sc_sac")
@@ -45,7 +45,7 @@ def inventory_piece(cfg, seed: int, piece_path: str, work_dir: str, fresh: bool 
     from rsjax.inventory_eval import evaluate_policy
 
     res, train_s = train_piece(cfg, seed, os.path.join(work_dir, f"{cfg.algo}_seed{seed}"), fresh=fresh, log=log)
-    train = make_train(cfg)
+    train = programs(cfg)[0]
     env, nets, actor = train.env, train.nets, res["state"].agent.actor
     policy = lambda obs: nets.deterministic(actor, obs)         # noqa: E731
     ev = evaluate_policy(env, policy)

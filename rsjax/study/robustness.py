@@ -13,7 +13,7 @@ import numpy as np
 from rsjax import io
 from rsjax.config import make_config, to_dict
 from rsjax.study.common import curve_of, finished_piece, git_commit, progress, score_fn, train_piece
-from rsjax.train import make_train
+from rsjax.run import programs
 
 ROBUSTNESS_ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
 
@@ -39,7 +39,7 @@ def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_pol
     if missing:
         raise ValueError(f"{run_dir} lacks the policy snapshots of chunks {missing} (kept with other "
                          "--eval-policies?); pass --force to retrain the piece")
-    train = make_train(cfg)
+    train = programs(cfg)[0]
     treedef = jax.tree_util.tree_structure(res["state"].agent.actor)
     snaps = []
     for c in range(first_kept + 1, cfg.num_chunks + 1):
