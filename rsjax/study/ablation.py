@@ -9,7 +9,7 @@ import numpy as np
 
 from rsjax import io
 from rsjax.config import make_config
-from rsjax.study.common import finished_piece, progress
+from rsjax.study.common import run_pieces
 from rsjax.study.robustness import grid_settings, robustness_piece
 
 ABLATION_C = (0.01, 0.05, 0.1, 0.5, 1.0, 1.2)          # the paper's six noise clips
@@ -34,18 +34,15 @@ def ablation_c(*, env: str, out: str, c_values=ABLATION_C, seeds=(0, 1), overrid
     work_dir = work_dir or os.path.join(out, "_runs")
     kw = dict(overrides or {}, env=env, algo="rs_sac")
     kw.pop("c", None)
-    todo = [(s, float(c)) for s in seeds for c in c_values]
-    say = progress(f"{env} ablation-c", log)
-    for n, (seed, c) in enumerate(todo):
-        cfg = make_config(**kw, c=c)
-        path = _piece_path(out, c, seed)
-        if finished_piece(path, cfg, grid_settings(mus, sigmas, episodes, eval_policies, cfg), force):
-            log(f"[ablation-c] c={c:g} seed {seed}: found {path}, not retrained")
-            continue
-        log(f"[ablation-c] piece {n + 1}/{len(todo)}: {env} rs_sac c={c:g} seed {seed}")
-        robustness_piece(cfg, seed, path, work_dir, eval_policies=eval_policies, episodes=episodes,
-                         mus=mus, sigmas=sigmas, fresh=force, run_name=f"rs_sac_c{c:g}_seed{seed}", log=log)
-        say(n + 1, len(todo))
+    def piece(seed, c):
+        cfg, path = make_config(**kw, c=c), _piece_path(out, c, seed)
+        make = lambda: robustness_piece(cfg, seed, path, work_dir, eval_policies=eval_policies,  # noqa: E731
+                                        episodes=episodes, mus=mus, sigmas=sigmas, fresh=force,
+                                        run_name=f"rs_sac_c{c:g}_seed{seed}", log=log)
+        return f"c={c:g} seed {seed}", path, cfg, grid_settings(mus, sigmas, episodes, eval_policies, cfg), make
+
+    run_pieces([piece(s, float(c)) for s in seeds for c in c_values], force=force, title=f"{env} ablation-c",
+               log=log)
     return summarise_ablation(out, env, c_values, seeds, log=log)
 
 

@@ -57,6 +57,26 @@ def finished_piece(path: str, cfg, expect: dict, force: bool = False) -> bool:
     return True
 
 
+def run_pieces(pieces, *, force: bool, title: str, log=print, after=None):
+    """Train every piece not finished yet. ``pieces``: (label, path, cfg, expect, make) with
+    ``make()`` training and writing the piece; a finished one (``finished_piece``) is skipped, and
+    every one is checked before any trains. Progress lines count the pieces trained here, so their
+    ETA is that of the pieces left. ``after()`` runs after each trained piece."""
+    left = []
+    for label, path, cfg, expect, make in pieces:
+        if finished_piece(path, cfg, expect, force):
+            log(f"[{title}] {label}: found {path}, not retrained")
+        else:
+            left.append((label, make))
+    say = progress(title, log)
+    for n, (label, make) in enumerate(left):
+        log(f"[{title}] piece {n + 1}/{len(left)}: {label}")
+        make()
+        say(n + 1, len(left))
+        if after is not None:
+            after()
+
+
 def curve_of(rows):
     """The training curve of a piece from its metrics rows (non-finite values as None)."""
     return {k: [r.get(k) if r.get(k) is None or np.isfinite(r[k]) else None for r in rows]

@@ -14,7 +14,7 @@ import numpy as np
 from rsjax import io
 from rsjax.config import make_config, to_dict
 from rsjax.rollout import rollout
-from rsjax.study.common import curve_of, finished_piece, git_commit, progress, train_piece
+from rsjax.study.common import curve_of, git_commit, run_pieces, train_piece
 from rsjax.run import programs
 
 
@@ -79,16 +79,12 @@ def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=Non
             kw.pop("beta", None)
             kw.pop("K", None)
         cfgs[algo] = make_config(**kw)
-    todo = [(s, a) for s in seeds for a in algos]
-    say = progress("inventory study", log)
-    for n, (seed, algo) in enumerate(todo):
+    def piece(seed, algo):
         path = os.path.join(out, algo, f"seed{seed}.json")
-        if finished_piece(path, cfgs[algo], {}, force):
-            log(f"[inventory] {algo} seed {seed}: found {path}, not retrained")
-            continue
-        log(f"[inventory] piece {n + 1}/{len(todo)}: {algo} seed {seed}")
-        inventory_piece(cfgs[algo], seed, path, work_dir, fresh=force, log=log)
-        say(n + 1, len(todo))
+        make = lambda: inventory_piece(cfgs[algo], seed, path, work_dir, fresh=force, log=log)  # noqa: E731
+        return f"{algo} seed {seed}", path, cfgs[algo], {}, make
+
+    run_pieces([piece(s, a) for s in seeds for a in algos], force=force, title="inventory", log=log)
     return summarise_inventory(out, algos, seeds, log=log)
 
 

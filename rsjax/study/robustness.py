@@ -12,7 +12,7 @@ import numpy as np
 
 from rsjax import io
 from rsjax.config import make_config, to_dict
-from rsjax.study.common import curve_of, finished_piece, git_commit, progress, score_fn, train_piece
+from rsjax.study.common import curve_of, git_commit, run_pieces, score_fn, train_piece
 from rsjax.run import programs
 
 ROBUSTNESS_ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
@@ -93,18 +93,15 @@ def robustness(*, env: str, out: str, algos=ROBUSTNESS_ALGOS, seeds=(0, 1, 2), o
             kw.pop("beta", None)
             kw.pop("K", None)
         cfgs[algo] = make_config(**kw)
-    todo = [(s, a) for s in seeds for a in algos]
-    say = progress(f"{env} study", log)
-    for n, (seed, algo) in enumerate(todo):
+    def piece(seed, algo):
         path = os.path.join(out, algo, f"seed{seed}.json")
-        if finished_piece(path, cfgs[algo], grid_settings(mus, sigmas, episodes, eval_policies, cfgs[algo]), force):
-            log(f"[study] {algo} seed {seed}: found {path}, not retrained")
-            continue
-        log(f"[study] piece {n + 1}/{len(todo)}: {env} {algo} seed {seed}")
-        robustness_piece(cfgs[algo], seed, path, work_dir, eval_policies=eval_policies, episodes=episodes,
-                         mus=mus, sigmas=sigmas, fresh=force, log=log)
-        say(n + 1, len(todo))
-        summarise_robustness(out, env, algos, seeds, fixed_mu, log=lambda *_: None)
+        make = lambda: robustness_piece(cfgs[algo], seed, path, work_dir, eval_policies=eval_policies,  # noqa: E731
+                                        episodes=episodes, mus=mus, sigmas=sigmas, fresh=force, log=log)
+        return (f"{algo} seed {seed}", path, cfgs[algo],
+                grid_settings(mus, sigmas, episodes, eval_policies, cfgs[algo]), make)
+
+    run_pieces([piece(s, a) for s in seeds for a in algos], force=force, title=f"{env} study", log=log,
+               after=lambda: summarise_robustness(out, env, algos, seeds, fixed_mu, log=lambda *_: None))
     return summarise_robustness(out, env, algos, seeds, fixed_mu, log=log)
 
 
