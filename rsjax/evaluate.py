@@ -62,14 +62,15 @@ def evaluate_run(run_dir: str, episodes: int = 8, mus=None, sigmas=None, seed: i
     import envs_mjx
     from rsjax.run import load_run_config, restore_run
 
-    spec = envs_mjx.spec(load_run_config(run_dir)[0].env)
+    loaded = load_run_config(run_dir)
+    spec = envs_mjx.spec(loaded[0].env)
     mus = list(spec.eval_mu if mus is None else mus)
     sigmas = list(spec.eval_sigma if sigmas is None else sigmas)
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if any(s < 0 for s in sigmas):
         raise ValueError(f"sigma values must be >= 0, got {sigmas}")
-    cfg, _, train, ts = restore_run(run_dir, log)
+    cfg, _, train, ts = restore_run(run_dir, log, loaded)
     env = train.env
     t0 = time.time()
     fn = jax.jit(lambda p, k: evaluate_grid(env, train.nets, p, k, mus, sigmas, episodes))

@@ -107,10 +107,10 @@ def baseline_report(env, log=print):
 def evaluate_run(run_dir: str, log=print):
     from rsjax.run import load_run_config, restore_run
 
-    env_name = load_run_config(run_dir)[0].env
-    if env_name != "inventory":
-        raise ValueError(f"{run_dir} is a run on {env_name!r}, not 'inventory'")
-    cfg, _, train, ts = restore_run(run_dir, log)
+    loaded = load_run_config(run_dir)
+    if loaded[0].env != "inventory":
+        raise ValueError(f"{run_dir} is a run on {loaded[0].env!r}, not 'inventory'")
+    cfg, _, train, ts = restore_run(run_dir, log, loaded)
     env = train.env
     actor = ts.agent.actor
     res = evaluate_policy(env, lambda obs: train.nets.deterministic(actor, obs))

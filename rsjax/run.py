@@ -89,10 +89,11 @@ def load_run_config(out_dir: str):
         raise ValueError(f"{path}: not an rsjax run config ({e})") from None
 
 
-def restore_run(run_dir: str, log=print):
+def restore_run(run_dir: str, log=print, loaded=None):
     """(config, seed, trainer, train state) of the newest intact checkpoint of a run folder;
-    a damaged newer checkpoint is skipped with a warning (``checkpoint.restore``)."""
-    cfg, seed = load_run_config(run_dir)
+    a damaged newer checkpoint is skipped with a warning (``checkpoint.restore``). ``loaded``:
+    the folder's ``load_run_config`` if the caller has already read it."""
+    cfg, seed = loaded or load_run_config(run_dir)
     trainer = programs(cfg)[0]
     return cfg, seed, trainer, _restore(run_dir, trainer.init, cfg, seed, log)
 
