@@ -1,6 +1,7 @@
 """Training throughput of our full loop against its peers and this machine's matmul floor, one run.
 
     python bench/throughput.py [--steps 1000] [--all] [--no-brax] [--no-sbx] [--updates-only] [--json PATH]
+    python bench/throughput.py --brax-only --brax-rounds 3    # ours vs brax's trainer, alternating
 
 In one command, one after the other on the same machine:
 
@@ -9,13 +10,15 @@ In one command, one after the other on the same machine:
   matmuls of 256 rows (target, critic forward/backward, actor forward/backward,
   the critic's input gradients) in float32; RS-SAC adds three 4096-row
   matmuls (actor and twin critic on K x 256 = 4,096 rows) with bfloat16 inputs.
-- **bare updates**: ms of one update alone (SAC, RS-SAC K=16 in both target
+- **bare updates**: ms of one update alone (SAC in both update orders, RS-SAC K=16 in both target
   precisions; no physics, no buffer), 200 in one jitted scan on a fixed
   batch, against the floor (``--updates-only`` stops here);
 - **ours**: steady-state env steps/s of the whole jitted loop (physics, buffer,
   updates) on Hopper-acc, timed over chunks after a warm-up chunk: SAC and
   RS-SAC K=16 at the paper's setting (1 env, one update per env step), SAC at
-  brax's setting (16 envs, 16 updates per 16-env step); ``--all`` adds the
+  brax's setting (16 envs, 16 updates per 16-env step), there also with
+  ``actor_critic="previous"`` (brax's update order: the actor reads the critic
+  from before this update's critic step); ``--all`` adds the
   float32 RS-SAC target path, DR-, PR- and SC-SAC.
 - **peers**: brax's own SAC trainer at its setting on brax's MJX hopper
   (``bench/peer_brax.py``, a fresh process), SBX's SAC on gymnasium's Hopper-v5
@@ -43,9 +46,11 @@ PAPER = dict(hidden=(256, 256), batch_size=256, num_envs=1, updates_per_step=1, 
 BRAX_SETTING = dict(PAPER, num_envs=16, updates_per_step=16, learning_starts=1024)
 
 
-def measure(cfg_kwargs, timed_steps: int, chunk_steps: int, seed: int = 0) -> dict:
-    """Compile time and steady-state env steps/s of ``make_train(cfg)``'s chunk loop."""
+def prepare(cfg_kwargs, timed_steps: int, chunk_steps: int, seed: int = 0):
+    """Compile ``make_train(cfg)``'s chunk loop; returns (compile seconds, ``timed()``), where each
+    ``timed()`` call runs a warm-up chunk and then times ``timed_steps`` env steps (steady state)."""
     import jax
+    import jax.numpy as jnp
 
     from rsjax.config import make_config
     from rsjax.train import make_train
@@ -55,28 +60,38 @@ def measure(cfg_kwargs, timed_steps: int, chunk_steps: int, seed: int = 0) -> di
     train = make_train(cfg)
     t0 = time.perf_counter()
     init = jax.jit(train.init).lower(jax.random.PRNGKey(seed)).compile()
-    ts = init(jax.random.PRNGKey(seed))
-    jax.block_until_ready(ts)
-    chunk = jax.jit(train.run_chunk, donate_argnums=0).lower(ts).compile()
+    ts0 = jax.block_until_ready(init(jax.random.PRNGKey(seed)))
+    chunk = jax.jit(train.run_chunk, donate_argnums=0).lower(ts0).compile()
     compile_s = time.perf_counter() - t0
-    ts, _ = chunk(ts)                      # warm-up chunk (not timed)
-    jax.block_until_ready(ts)
-    n_chunks = max(1, timed_steps // chunk_steps)
-    t1 = time.perf_counter()
-    for _ in range(n_chunks):
-        ts, m = chunk(ts)
-    jax.block_until_ready(ts)
-    dt = time.perf_counter() - t1
-    steps = n_chunks * cfg.chunk_iters * cfg.num_envs
-    updates = n_chunks * cfg.chunk_iters * cfg.updates_per_step
-    return {"compile_s": round(compile_s, 2), "timed_env_steps": steps,
-            "env_steps_per_s": round(steps / dt, 2), "updates_per_s": round(updates / dt, 2),
-            "ms_per_update": round(1e3 * dt / updates, 3), "final_critic_loss": float(m["critic_loss"])}
+
+    def timed() -> dict:
+        ts, _ = chunk(jax.tree_util.tree_map(jnp.copy, ts0))   # warm-up chunk (not timed); ts0 kept
+        jax.block_until_ready(ts)
+        n_chunks = max(1, timed_steps // chunk_steps)
+        t1 = time.perf_counter()
+        for _ in range(n_chunks):
+            ts, m = chunk(ts)
+        jax.block_until_ready(ts)
+        dt = time.perf_counter() - t1
+        steps = n_chunks * cfg.chunk_iters * cfg.num_envs
+        updates = n_chunks * cfg.chunk_iters * cfg.updates_per_step
+        return {"timed_env_steps": steps, "env_steps_per_s": round(steps / dt, 2),
+                "updates_per_s": round(updates / dt, 2), "ms_per_update": round(1e3 * dt / updates, 3),
+                "final_critic_loss": float(m["critic_loss"])}
+
+    return round(compile_s, 2), timed
 
 
-def measure_update(cfg_kwargs, n: int = 200, seed: int = 0) -> dict:
-    """ms of the bare update (critic, actor, temperature, Polyak; no physics, no buffer), ``n``
-    updates on one fixed batch in one jitted ``lax.scan``: what the matmul floor bounds."""
+def measure(cfg_kwargs, timed_steps: int, chunk_steps: int, seed: int = 0) -> dict:
+    """Compile time and steady-state env steps/s of ``make_train(cfg)``'s chunk loop."""
+    compile_s, timed = prepare(cfg_kwargs, timed_steps, chunk_steps, seed)
+    return {"compile_s": compile_s, **timed()}
+
+
+def bare_updates(cfg_kwargs, n: int = 200, seed: int = 0):
+    """The bare update (critic, actor, temperature, Polyak; no physics, no buffer) as
+    ``(f, args, update, update_args)``: ``f(*args)`` runs ``n`` updates on one fixed batch
+    in one jitted ``lax.scan``; ``update(*update_args)`` is one of them (for tracing)."""
     import jax
 
     from rsjax import replay, sac
@@ -88,12 +103,19 @@ def measure_update(cfg_kwargs, n: int = 200, seed: int = 0) -> dict:
     ts = jax.jit(train.init)(jax.random.PRNGKey(seed))
     batch = replay.sample(ts.buffer, jax.random.PRNGKey(1), cfg.batch_size)
 
-    def updates(agent, key):
-        step = lambda a, k: (sac.update(train.nets, train.variant, a, batch, k, cfg, train.env, ts.extra)[0], None)  # noqa: E731
-        return jax.lax.scan(step, agent, jax.random.split(key, n))[0]
+    def update(agent, key):
+        return sac.update(train.nets, train.variant, agent, batch, key, cfg, train.env, ts.extra)[0]
 
-    f = jax.jit(updates)
-    ms = _best_ms(f, ts.agent, jax.random.PRNGKey(2), n=1, rounds=5) / n
+    def updates(agent, key):
+        return jax.lax.scan(lambda a, k: (update(a, k), None), agent, jax.random.split(key, n))[0]
+
+    return jax.jit(updates), (ts.agent, jax.random.PRNGKey(2)), update, (ts.agent, jax.random.PRNGKey(3))
+
+
+def measure_update(cfg_kwargs, n: int = 200, seed: int = 0) -> dict:
+    """ms of the bare update (``bare_updates``): what the matmul floor bounds."""
+    f, args, _, _ = bare_updates(cfg_kwargs, n, seed)
+    ms = _best_ms(f, *args, n=1, rounds=5) / n
     return {"bare_update_ms": round(ms, 4)}
 
 
@@ -151,7 +173,13 @@ def main(argv=None):
     p.add_argument("--brax-steps", type=int, default=6000, help="env steps per timed brax epoch")
     p.add_argument("--sbx-steps", type=int, default=2000, help="timed steps for SBX")
     p.add_argument("--no-brax", action="store_true")
+    p.add_argument("--brax-rounds", type=int, default=1,
+                   help="alternate ours at brax's setting with brax's trainer this many times; the ratio "
+                        "is best against best (this VM's speed drifts by 20%% within minutes)")
     p.add_argument("--no-sbx", action="store_true")
+    p.add_argument("--brax-only", action="store_true",
+                   help="only the floor and the comparison with brax's trainer at its setting (no bare "
+                        "updates, no paper-setting variants, no SBX)")
     p.add_argument("--updates-only", action="store_true",
                    help="only the floor and the bare updates of SAC and RS-SAC (a minute or two)")
     p.add_argument("--json", default=os.path.join(HERE, "results", "throughput.json"))
@@ -162,10 +190,13 @@ def main(argv=None):
     mm = matmul_floor()
     floor = floor_model(mm)
     print("matmul ms: " + ", ".join(f"{k} {v}" for k, v in mm.items()), flush=True)
-    bare = {name: measure_update(dict(kw, env=a.env)) for name, kw in
-            (("sac", dict(PAPER, algo="sac")), ("rs_sac_k16_bf16", dict(PAPER, algo="rs_sac", K=16)),
+    bare = {} if a.brax_only else {name: measure_update(dict(kw, env=a.env)) for name, kw in
+            (("sac", dict(PAPER, algo="sac")), ("sac_previous_critic", dict(PAPER, algo="sac", actor_critic="previous")),
+             ("rs_sac_k16_bf16", dict(PAPER, algo="rs_sac", K=16)),
              ("rs_sac_k16_f32", dict(PAPER, algo="rs_sac", K=16, target_dtype="float32")))}
-    bare_ratio = {"sac_update_vs_floor": bare["sac"]["bare_update_ms"] / floor["sac_ms"],
+    bare_ratio = {} if a.brax_only else {"sac_update_vs_floor": bare["sac"]["bare_update_ms"] / floor["sac_ms"],
+                  "sac_previous_critic_update_vs_floor": bare["sac_previous_critic"]["bare_update_ms"]
+                  / floor["sac_ms"],
                   "rs_sac_k16_bf16_update_vs_floor": bare["rs_sac_k16_bf16"]["bare_update_ms"]
                   / floor["rs_sac_k16_bf16_ms"],
                   "rs_sac_k16_f32_update_vs_floor": bare["rs_sac_k16_f32"]["bare_update_ms"]
@@ -186,17 +217,23 @@ def main(argv=None):
         "sac": dict(PAPER, algo="sac"),
         "rs_sac_k16_bf16": dict(PAPER, algo="rs_sac", K=16, target_dtype="bfloat16"),
         "sac_brax_setting": dict(BRAX_SETTING, algo="sac"),
+        "sac_brax_setting_previous_critic": dict(BRAX_SETTING, algo="sac", actor_critic="previous"),
     }
+    if a.brax_only:
+        variants = {k: v for k, v in variants.items() if v["num_envs"] > 1}
+        a.no_sbx = True
     if a.all:
         variants.update({"rs_sac_k16_f32": dict(PAPER, algo="rs_sac", K=16, target_dtype="float32"),
                          "dr_sac": dict(PAPER, algo="dr_sac"), "pr_sac": dict(PAPER, algo="pr_sac"),
                          "sc_sac": dict(PAPER, algo="sc_sac")})
-    ours = {}
+    ours, timers = {}, {}
     for name, kw in variants.items():
         brax_like = kw["num_envs"] > 1
         scale = 4 if brax_like else 1        # 16 envs run 16x the steps per iteration
-        r = measure({**kw, "env": a.env}, scale * a.steps, scale * a.chunk_steps)
-        r["settings"] = dict(kw)
+        compile_s, timed = prepare({**kw, "env": a.env}, scale * a.steps, scale * a.chunk_steps)
+        r = {"compile_s": compile_s, **timed(), "settings": dict(kw)}
+        if brax_like:
+            timers[name] = timed
         ours[name] = r
         print(f"{name:18s} compile {r['compile_s']:6.1f}s | {r['env_steps_per_s']:7.1f} env steps/s "
               f"| {r['ms_per_update']:6.3f} ms/update", flush=True)
@@ -205,21 +242,31 @@ def main(argv=None):
            "time": time.strftime("%Y-%m-%d %H:%M:%S"), "matmul_ms": mm, "floor_ms_per_update": floor,
            "bare_update": bare, "ours": ours, "ratios": {k: round(v, 3) for k, v in bare_ratio.items()}}
     ratios = out["ratios"]
-    sac_ms = ours["sac"]["ms_per_update"]
-    for k, r in ours.items():
-        r["cost_vs_sac"] = round(r["ms_per_update"] / sac_ms, 3)
-    ratios["sac_vs_floor"] = round(ours["sac"]["ms_per_update"] / floor["sac_ms"], 3)
-    ratios["rs_sac_k16_bf16_vs_floor"] = round(ours["rs_sac_k16_bf16"]["ms_per_update"]
-                                               / floor["rs_sac_k16_bf16_ms"], 3)
+    if "sac" in ours:
+        for k, r in ours.items():
+            r["cost_vs_sac"] = round(r["ms_per_update"] / ours["sac"]["ms_per_update"], 3)
+        ratios["sac_vs_floor"] = round(ours["sac"]["ms_per_update"] / floor["sac_ms"], 3)
+        ratios["rs_sac_k16_bf16_vs_floor"] = round(ours["rs_sac_k16_bf16"]["ms_per_update"]
+                                                   / floor["rs_sac_k16_bf16_ms"], 3)
     if "rs_sac_k16_f32" in ours:
         ratios["rs_sac_k16_f32_vs_floor"] = round(ours["rs_sac_k16_f32"]["ms_per_update"]
                                                   / floor["rs_sac_k16_f32_ms"], 3)
     if not a.no_brax:
-        out["peer_brax"] = run_brax(a.brax_steps)
-        ratios["sac_brax_setting_vs_brax"] = round(ours["sac_brax_setting"]["env_steps_per_s"]
-                                                   / out["peer_brax"]["env_steps_per_s"], 3)
-        print(f"{'brax sac (peer)':18s} {out['peer_brax']['env_steps_per_s']:7.1f} env steps/s "
-              f"(epochs {out['peer_brax']['epoch_sps']})", flush=True)
+        rounds = {k: [ours[k]["env_steps_per_s"]] for k in timers}
+        rounds["brax"] = []
+        for r in range(a.brax_rounds):
+            if r > 0:               # ours again (compiled once), alternating with brax's trainer
+                for k, timed in timers.items():
+                    rounds[k].append(timed()["env_steps_per_s"])
+                    print(f"round {r + 1}: {k:18s} {rounds[k][-1]:7.1f} env steps/s", flush=True)
+            peer = run_brax(a.brax_steps)
+            rounds["brax"].append(peer["env_steps_per_s"])
+            print(f"round {r + 1}: {'brax sac (peer)':18s} {peer['env_steps_per_s']:7.1f} env steps/s "
+                  f"(epochs {peer['epoch_sps']})", flush=True)
+        out["peer_brax"] = dict(peer, env_steps_per_s=max(rounds["brax"]))
+        out["brax_setting_rounds"] = rounds
+        for k in timers:            # best of the rounds against brax's best
+            ratios[f"{k}_vs_brax"] = round(max(rounds[k]) / max(rounds["brax"]), 3)
     if not a.no_sbx:
         from bench.peer_sbx import run_peer
         peer = run_peer(steps=a.sbx_steps, json_path=None)
@@ -233,8 +280,9 @@ def main(argv=None):
     print("floor ms/update: " + ", ".join(f"{k} {v}" for k, v in floor.items()))
     for k, v in ratios.items():
         print(f"{k:32s} {v:.3f}x")
-    os.makedirs(os.path.dirname(a.json), exist_ok=True)
-    with open(a.json, "w") as f:
+    path = a.json.replace(".json", "_brax.json") if a.brax_only else a.json
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
         json.dump(out, f, indent=1)
 
 

@@ -6,10 +6,10 @@ import argparse
 
 import envs_mjx
 from rsjax import algos
-from rsjax.config import FIELDS, PAPER_BUDGET, STATIC_FIELDS, TARGET_DTYPES, TUNABLE_FIELDS, Config
+from rsjax.config import FIELDS, PAPER_BUDGET, STATIC_FIELDS, TUNABLE_FIELDS, Config
 
 _D = Config()
-_SPECIAL = ("env", "algo", "hidden", "sc_target", "target_dtype")   # flags of their own shape
+_SPECIAL = ("env", "algo", "hidden", "sc_target")   # flags of their own shape
 
 
 def flag_of(name: str) -> str:
@@ -51,8 +51,11 @@ def add_config_flags(p: argparse.ArgumentParser, sweepable=()):
             ranges.setdefault(md["range_flag"], []).append(name)
             continue
         flag = flag_of(name)
-        typ = int if name in STATIC_FIELDS else float
         default = getattr(_D, name)
+        if md.get("choices"):
+            p.add_argument(f"--{flag}", default=None, choices=md["choices"], help=f"{md['help']} (default {default})")
+            continue
+        typ = int if name in STATIC_FIELDS else float
         shown = f"per task: {_task_defaults(name)}" if name in ("mu", "sigma") else default
         hlp = md["help"].replace(" (default: the task's nominal)", "")
         if flag in sweepable:
@@ -68,8 +71,6 @@ def add_config_flags(p: argparse.ArgumentParser, sweepable=()):
                    help=f"{FIELDS['sc_target'].metadata['help']} (default {'on' if _D.sc_target else 'off'})")
     p.add_argument("--hidden", type=int, nargs="+", default=None,
                    help=f"{FIELDS['hidden'].metadata['help']} (default {' '.join(map(str, _D.hidden))})")
-    p.add_argument("--target-dtype", default=None, choices=TARGET_DTYPES,
-                   help=f"{FIELDS['target_dtype'].metadata['help']} (default {_D.target_dtype})")
     p.add_argument("--paper", action="store_true",
                    help="the paper's budget: 1M steps, 10k random steps, 1e6 buffer (else the small CPU default)")
 
@@ -93,6 +94,4 @@ def config_kwargs(a: argparse.Namespace, skip=()) -> dict:
         kw["sc_target"] = bool(a.sc_target)
     if a.hidden is not None:
         kw["hidden"] = tuple(a.hidden)
-    if a.target_dtype is not None:
-        kw["target_dtype"] = a.target_dtype
     return kw

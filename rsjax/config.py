@@ -28,16 +28,19 @@ from flax import struct
 
 _NAN = float("nan")
 TARGET_DTYPES = ("float32", "bfloat16")
+ACTOR_CRITICS = ("updated", "previous")
 DR_FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
 
 
-def param(default, help, *, static=False, check=None, what=None, flag=None, low=None, range_flag=None):
+def param(default, help, *, static=False, check=None, what=None, flag=None, low=None, range_flag=None,
+          choices=None):
     """Declare a config field: ``check`` = (predicate on an array, "must be ..."); ``what``: a
     short gloss for error messages; ``low``: the least value of an integer field; ``flag``: the
-    CLI name if not the field's; ``range_flag``: the two fields LOW HIGH of one CLI flag."""
+    CLI name if not the field's; ``range_flag``: the two fields LOW HIGH of one CLI flag;
+    ``choices``: the values a (static, string) field may take."""
     return struct.field(pytree_node=not static, default=default,
                         metadata=dict(help=help, check=check, what=what, flag=flag, low=low,
-                                      range_flag=range_flag))
+                                      range_flag=range_flag, choices=choices))
 
 
 _ge0 = (lambda a: a >= 0, "must be >= 0")
@@ -62,7 +65,11 @@ class Config:
     buffer_size: int = param(1_000_000, "replay capacity (allocated: at most the run's env steps)",
                              static=True, low=1)
     target_dtype: str = param("bfloat16", "matmul input precision of the K perturbed target evaluations "
-                              "(float32 accumulation)", static=True)
+                              "(float32 accumulation)", static=True, choices=TARGET_DTYPES)
+    actor_critic: str = param("updated", "critic the actor loss reads: 'updated' (after this update's "
+                              "critic step, as SB3 and CleanRL) or 'previous' (before it, as brax and the "
+                              "original SAC: the two steps are then independent and XLA runs them side by "
+                              "side; docs/method.md)", static=True, choices=ACTOR_CRITICS)
     pr_ratio: int = param(10, "pr_sac: agent updates per adversary policy update (its critic learns "
                           "at every update)", static=True, low=1)
     sc_target: bool = param(True, "sc_sac: also take the critic's next value at the worst-case input",
@@ -137,11 +144,11 @@ def validate(cfg: Config) -> Config:
     if cfg.env not in envs_mjx.NAMES:
         raise ValueError(f"unknown env {cfg.env!r}; known envs: {', '.join(envs_mjx.NAMES)}")
     variant = algos.get(cfg.algo)
-    if cfg.target_dtype not in TARGET_DTYPES:
-        raise ValueError(f"target_dtype must be one of {TARGET_DTYPES}, got {cfg.target_dtype!r}")
     for name, f in FIELDS.items():
         v = getattr(cfg, name)
         md = f.metadata
+        if md["choices"] is not None and v not in md["choices"]:
+            raise ValueError(f"{name} must be one of {', '.join(md['choices'])}, got {v!r}")
         if name in TUNABLE_FIELDS:
             arr = _array(name, v)
             if arr is None:

@@ -79,6 +79,9 @@ def critic_target(nets: Networks, variant, agent: AgentState, batch, key, cfg, e
 def update(nets: Networks, variant, agent: AgentState, batch, key, cfg, env, extra=None):
     """One update: critic on y (E7), then actor and temperature, then Polyak.
 
+    The actor loss reads the critic after this update's critic step
+    (``cfg.actor_critic == "updated"``, the default) or before it ("previous").
+
     ``extra``: the algorithm's own state (read by its hooks; not updated here).
     """
     k_targ, k_actor = jax.random.split(key)
@@ -88,13 +91,14 @@ def update(nets: Networks, variant, agent: AgentState, batch, key, cfg, env, ext
     critic, critic_opt = adam_step(agent.critic, c_grads, agent.critic_opt, cfg.critic_lr)
 
     alpha = jnp.exp(agent.log_alpha)
+    q_actor = critic if cfg.actor_critic == "updated" else agent.critic   # static: one of two programs
     obs = batch["obs"]
     if variant.actor_obs is not None:
-        obs = variant.actor_obs(nets, agent.actor, critic, obs, k_actor, cfg)
+        obs = variant.actor_obs(nets, agent.actor, q_actor, obs, k_actor, cfg)
 
     def actor_loss(ap):
         a, logp = nets.policy(ap, obs, k_actor)
-        return jnp.mean(alpha * logp - nets.q_min(critic, obs, a)), logp
+        return jnp.mean(alpha * logp - nets.q_min(q_actor, obs, a)), logp
 
     (a_loss, logp), a_grads = jax.value_and_grad(actor_loss, has_aux=True)(agent.actor)
     actor, actor_opt = adam_step(agent.actor, a_grads, agent.actor_opt, cfg.actor_lr)

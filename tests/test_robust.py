@@ -145,3 +145,26 @@ def test_mlp_apply_matches_the_flax_modules():
     q_lo = nets.q_twin(critic, obs, act, jnp.bfloat16)
     assert q_lo.dtype == jnp.float32
     np.testing.assert_allclose(q_lo, q_ref, rtol=0.05, atol=0.05)
+
+
+@pytest.mark.parametrize("algo", ["sac", "sc_sac"])
+def test_actor_reads_previous_critic_only_when_asked(algo):
+    """actor_critic="previous": the actor's step does not depend on this update's critic step
+    (changing the critic's learning rate leaves the new actor bit-identical); "updated" reads
+    the stepped critic, so the same change moves the actor."""
+    env = envs_mjx.make("point_acc")
+    nets = Networks(env.obs_size, env.action_size, (32, 32))
+    agent, batch = _batch_and_agent(env, nets, jax.random.PRNGKey(20))
+    step = jax.jit(lambda cfg: sac.update(nets, algos.get(cfg.algo), agent, batch, jax.random.PRNGKey(21),
+                                          cfg, env)[0].actor)
+    leaves = lambda t: [np.asarray(x) for x in jax.tree_util.tree_leaves(t)]  # noqa: E731
+    for mode, same in (("previous", True), ("updated", False)):
+        cfg = make_config(env="point_acc", algo=algo, actor_critic=mode)
+        slow, fast = leaves(step(cfg.replace(critic_lr=1e-6))), leaves(step(cfg.replace(critic_lr=1e-1)))
+        equal = all(np.array_equal(a, b) for a, b in zip(slow, fast))
+        assert equal == same, mode
+
+
+def test_actor_critic_must_be_a_known_mode():
+    with pytest.raises(ValueError, match="actor_critic must be one of updated, previous, got 'old'"):
+        make_config(env="point_acc", algo="sac", actor_critic="old")
