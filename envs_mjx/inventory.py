@@ -179,6 +179,14 @@ class InventoryEnv(Env, task_spec=INVENTORY):     # context bounds, eval grid, D
         self._train = jnp.asarray(self.data.train)          # (50, T): the training simulator's items
         self.default_params = self.make_params(INVENTORY.mu, INVENTORY.sigma)
 
+    @property
+    def settings(self) -> dict:
+        """The constructor's settings (JSON-ready; an infinite cap as "inf"): a study records them
+        with each piece, so a piece made under other task settings is not reused."""
+        keys = ("price", "holding", "unit_cost", "fixed_cost", "backlog", "lead_time", "initial_stock",
+                "max_steps", "max_order", "min_order", "cap")
+        return {k: ("inf" if getattr(self, k) == float("inf") else getattr(self, k)) for k in keys}
+
     # only the newest demand is new information in s' (module docstring): the RS target moves it alone
     perturb_idx = property(lambda self: self.context_idx[-1:])
     perturb_low = property(lambda self: self.context_low[-1:])

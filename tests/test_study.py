@@ -107,6 +107,14 @@ def test_inventory_study_pieces_against_base_stock(tmp_path, capsys):
     capsys.readouterr()
     study.main(args)
     assert "sac seed 0: found" in capsys.readouterr().out
+    # a piece recorded under other task settings (here: another dead zone) is refused, not reused
+    path = os.path.join(out, "sac", "seed0.json")
+    rec = json.load(open(path))
+    assert rec["env_settings"]["min_order"] == 0.25 and rec["env_settings"]["cap"] == "inf"
+    rec["env_settings"]["min_order"] = 0.0
+    json.dump(rec, open(path, "w"))
+    with pytest.raises(SystemExit, match=r"seed0.json was made with other settings \(env_settings.min_order\)"):
+        study.main(args)
 
 
 def test_attack_curves_of_a_study_resume_and_aggregate(tmp_path, capsys):

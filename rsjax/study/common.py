@@ -50,7 +50,13 @@ def finished_piece(path: str, cfg, expect: dict, force: bool = False) -> bool:
     if force or not os.path.exists(path):
         return False
     rec = io.read_json(path)
-    diff = differing_fields(rec["config"], to_dict(cfg)) + [k for k, v in expect.items() if rec.get(k) != v]
+    diff = differing_fields(rec["config"], to_dict(cfg))
+    for k, v in expect.items():
+        got = rec.get(k)
+        if isinstance(v, dict) and isinstance(got, dict):
+            diff += [f"{k}.{sub}" for sub in v if got.get(sub) != v[sub]]
+        elif got != v:
+            diff.append(k)
     if diff:
         raise ValueError(f"{path} was made with other settings ({', '.join(diff)}); "
                          "pass --force to redo it or use another --out")

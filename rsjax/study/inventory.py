@@ -1,6 +1,7 @@
 """The inventory study (docs/method.md, Experiments, item 4) at the grain of one (algorithm, seed): SAC, RS-SAC
 (beta 0.01) and SC-SAC trained on the 50 training items (``rsjax.run``, resumable), each final policy scored on
-the 5 held-out items' fixed windows (``ALGO/seed{S}.json`` + ``_actor.npz``, skipped once finished);
+the 5 held-out items' fixed windows (``ALGO/seed{S}.json`` + ``_actor.npz``, skipped once finished; each
+records the task's settings, ``env_settings``, and one made under other settings is refused);
 ``summarise_inventory`` sets them against the base-stock policy tuned on the training items
 (``rsjax.inventory_eval``) and writes inventory.csv/.json, normalised_returns.png and orders.png."""
 from __future__ import annotations
@@ -11,6 +12,7 @@ import time
 import jax
 import numpy as np
 
+import envs_mjx
 from rsjax import io
 from rsjax.config import make_config, to_dict
 from rsjax.rollout import rollout
@@ -56,7 +58,8 @@ def inventory_piece(cfg, seed: int, piece_path: str, work_dir: str, fresh: bool 
              "train_normalised": ev["train"][1]["normalised_return"], "test_return": ev["test"][1]["ret"],
              "test_fill_rate": ev["test"][1]["fill_rate"], "test_mean_order": ev["test"][1]["mean_order"],
              "test_rows": ev["test"][0], "orders": io.clean(orders), "orders_sequence": list(map(str, label)),
-             "curve": curve_of(res["metrics"]), "config": to_dict(cfg), "train_wall_s": round(train_s, 1),
+             "curve": curve_of(res["metrics"]), "config": to_dict(cfg), "env_settings": env.settings,
+             "train_wall_s": round(train_s, 1),
              "commit": git_commit(), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
     log(f"[inventory {cfg.algo} seed {seed}] held-out normalised return {piece['test_normalised']:.3f}")
     os.makedirs(os.path.dirname(piece_path), exist_ok=True)
@@ -79,10 +82,12 @@ def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=Non
             kw.pop("beta", None)
             kw.pop("K", None)
         cfgs[algo] = make_config(**kw)
+    settings = envs_mjx.make("inventory").settings      # the task as make_train builds it
+
     def piece(seed, algo):
         path = os.path.join(out, algo, f"seed{seed}.json")
         make = lambda: inventory_piece(cfgs[algo], seed, path, work_dir, fresh=force, log=log)  # noqa: E731
-        return f"{algo} seed {seed}", path, cfgs[algo], {}, make
+        return f"{algo} seed {seed}", path, cfgs[algo], {"env_settings": settings}, make
 
     run_pieces([piece(s, a) for s in seeds for a in algos], force=force, title="inventory", log=log)
     return summarise_inventory(out, algos, seeds, log=log)
@@ -90,7 +95,6 @@ def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=Non
 
 def summarise_inventory(out: str, algos, seeds, log=print):
     """The finished pieces in ``out`` against the tuned base-stock policy (files: module docstring)."""
-    import envs_mjx
     from rsjax import plots
     from rsjax.inventory_eval import base_stock_policy, baseline_report
 
