@@ -62,9 +62,8 @@ class Env:
       context_low, context_high: valid bounds of those entries (perturbed
         contexts are clipped to them, docs/method.md, E6).
       perturb_idx, perturb_low, perturb_high: the context entries the RS
-        target's K perturbations move, and their bounds: by default all of
-        them; a task whose next context repeats known entries (inventory's
-        last 3 demands) names only the new ones.
+        target's K perturbations move, and their bounds: those the task spec's
+        ``ContextSpec.perturb`` names (by default all of them).
       max_steps: time limit (truncation).
       default_params: the nominal (training) context-process parameters.
       eval_mu, eval_sigma: the task's evaluation grid axes (docs/envs_tasks.md).
@@ -105,17 +104,16 @@ class Env:
     def make_params(self, mu, sigma) -> ContextParams:
         return ContextParams(mu=jnp.asarray(mu, jnp.float32), sigma=jnp.asarray(sigma, jnp.float32))
 
-    @property
-    def perturb_idx(self) -> Sequence[int]:
-        return self.context_idx
+    def _perturbed(self, values) -> tuple:
+        """The entries of ``values`` (one per context entry) that the RS target moves
+        (``task_spec.context.perturb``; all when the task declares none)."""
+        spec = getattr(self, "task_spec", None)
+        sel = None if spec is None else spec.context.perturb
+        return tuple(values) if sel is None else tuple(values[j] for j in sel)
 
-    @property
-    def perturb_low(self) -> Sequence[float]:
-        return self.context_low
-
-    @property
-    def perturb_high(self) -> Sequence[float]:
-        return self.context_high
+    perturb_idx = property(lambda self: self._perturbed(self.context_idx))
+    perturb_low = property(lambda self: self._perturbed(self.context_low))
+    perturb_high = property(lambda self: self._perturbed(self.context_high))
 
     context_field = None     # the name, in ``state.inner``, of a task's one context entry
 

@@ -18,7 +18,7 @@ L = 7 that knowledge cannot serve today's demand from today's order. This timing
 makes the factorisation of E1 hold: stock' depends on (x, a, z) only (z holds
 D_t), and of z' = (D_{t-1}, D_t, D_{t+1}) only the newest entry is new,
 exogenous information, so the K perturbations of the RS target (and nothing
-else) move it: ``perturb_idx`` is that one entry (docs/envs_tasks.md,
+else) move it: ``perturb_idx`` is that one entry (``specs.INVENTORY``: ``perturb=(2,)``) (docs/envs_tasks.md,
 "Which context entries the RS target perturbs").
 
 Action: a in [-1, 1] (the trainer's tanh range) maps linearly to
@@ -187,10 +187,6 @@ class InventoryEnv(Env, task_spec=INVENTORY):     # context bounds, eval grid, D
                 "max_steps", "max_order", "min_order", "cap")
         return {k: ("inf" if getattr(self, k) == float("inf") else getattr(self, k)) for k in keys}
 
-    # only the newest demand is new information in s' (module docstring): the RS target moves it alone
-    perturb_idx = property(lambda self: self.context_idx[-1:])
-    perturb_low = property(lambda self: self.context_low[-1:])
-    perturb_high = property(lambda self: self.context_high[-1:])
 
     # ------------------------------------------------------------------ params
     def make_params(self, mu, sigma) -> InventoryParams:

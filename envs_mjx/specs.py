@@ -8,7 +8,7 @@ so each is written once. The values are tabulated in docs/envs_tasks.md.
 from __future__ import annotations
 
 import dataclasses
-from typing import Tuple
+from typing import Optional, Tuple
 
 from envs_mjx.inventory_data import DEFAULT_CAP
 
@@ -19,12 +19,16 @@ class ContextSpec:
 
     ``idx`` may be negative (counted from the end of the observation) where the
     observation size is not known statically; ``resolve(obs_size)`` gives the
-    env's ``context_idx``.
+    env's ``context_idx``. ``perturb``: the positions in ``idx`` that the RS
+    target's K perturbations move (None: all of them); a task whose next
+    context repeats entries already known (inventory's last 3 demands) names
+    only the new ones.
     """
 
     idx: Tuple[int, ...]
     low: Tuple[float, ...]
     high: Tuple[float, ...]
+    perturb: Optional[Tuple[int, ...]] = None
 
     def resolve(self, obs_size: int) -> Tuple[int, ...]:
         return tuple(i % obs_size if i < 0 else i for i in self.idx)
@@ -57,10 +61,10 @@ ANT_CROSS = TaskSpec(
     context=ContextSpec(idx=(-1,), low=(-0.4,), high=(0.4,)))
 
 # Inventory: the context is the demands of days t-2, t-1, t, the last 3 entries, in [0, cap] (cap: inf by
-# default; the RS target perturbs the newest only, InventoryEnv.perturb_idx). mu = sigma = 0 is the
+# default; the RS target perturbs the newest only: perturb=(2,)). mu = sigma = 0 is the
 # pure historical replay; the evaluation grid (demand level 0.5x to 1.5x; day-level noise) and the
 # DR-SAC range are ours (the paper gives none for this task).
 INVENTORY = TaskSpec(
     mu=0.0, sigma=0.0, dr_low=(-0.25, 0.0), dr_high=(0.25, 0.5),
     eval_mu=(-0.5, -0.25, 0.0, 0.25, 0.5), eval_sigma=(0.0, 0.25, 0.5, 1.0),
-    context=ContextSpec(idx=(-3, -2, -1), low=(0.0,) * 3, high=(DEFAULT_CAP,) * 3))
+    context=ContextSpec(idx=(-3, -2, -1), low=(0.0,) * 3, high=(DEFAULT_CAP,) * 3, perturb=(2,)))
