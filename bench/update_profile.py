@@ -47,11 +47,13 @@ from bench.throughput import PAPER, _best_ms, bare_updates, floor_model, matmul_
 
 
 def kernel_class(name: str) -> str:
+    """dot / fusion / copy / wait / other, from a thunk's name (an async op's "end: " half with it)."""
+    name = name.removeprefix("end: ")
     if name.startswith(("ynn_fusion", "dot")):
         return "dot"
     if "fusion" in name:
         return "fusion"
-    if name.startswith(("copy", "end: copy")):
+    if name.startswith("copy"):
         return "copy"
     if "ThreadPool::Await" in name:
         return "wait"
