@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 from rsjax import io
-from rsjax.config import Config, to_dict
+from rsjax.config import FIELDS, Config, to_dict
 
 MANIFEST = "rsjax_manifest.json"
 
@@ -44,7 +44,14 @@ class _Unreadable(Exception):
 
 
 def fingerprint(cfg: Config, seed: int) -> str:
-    blob = json.dumps({"config": to_dict(cfg), "seed": int(seed)}, sort_keys=True)
+    """A short hash of the config and seed. Fields declared ``later`` (added after the
+    fingerprint was fixed) are left out while at their default, so a run folder written before
+    such a field existed keeps its fingerprint and resumes."""
+    d = to_dict(cfg)
+    for name, f in FIELDS.items():
+        if f.metadata.get("later") and d[name] == f.default:
+            del d[name]
+    blob = json.dumps({"config": d, "seed": int(seed)}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -181,8 +188,10 @@ def _restore_step(mgr, directory, step, template, cfg, seed):
         raise _Unreadable(f"{step_dir}/meta is unreadable ({type(e).__name__})") from None
     if meta.get("fingerprint") != fingerprint(cfg, seed):
         now = to_dict(cfg)
-        diffs = [f"{k}: checkpoint={meta.get('config', {}).get(k)!r} vs now={v!r}"
-                 for k, v in now.items() if meta.get("config", {}).get(k) != v]
+        then = meta.get("config", {})
+        diffs = [f"{k}: checkpoint={then.get(k)!r} vs now={v!r}" for k, v in now.items()
+                 if then.get(k) != v and not (k not in then and FIELDS[k].metadata.get("later")
+                                              and v == FIELDS[k].default)]
         if meta.get("seed") != int(seed):
             diffs.append(f"seed: checkpoint={meta.get('seed')!r} vs now={int(seed)!r}")
         raise CheckpointError(f"checkpoint {step_dir} was written by another configuration: "

@@ -33,14 +33,16 @@ DR_FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
 
 
 def param(default, help, *, static=False, check=None, what=None, flag=None, low=None, range_flag=None,
-          choices=None):
+          choices=None, later=False):
     """Declare a config field: ``check`` = (predicate on an array, "must be ..."); ``what``: a
     short gloss for error messages; ``low``: the least value of an integer field; ``flag``: the
     CLI name if not the field's; ``range_flag``: the two fields LOW HIGH of one CLI flag;
-    ``choices``: the values a (static, string) field may take."""
+    ``choices``: the values a (static, string) field may take; ``later``: added after the
+    checkpoint fingerprint was fixed, so left out of it while at its default (a run folder
+    written before the field existed still resumes; ``rsjax.checkpoint.fingerprint``)."""
     return struct.field(pytree_node=not static, default=default,
                         metadata=dict(help=help, check=check, what=what, flag=flag, low=low,
-                                      range_flag=range_flag, choices=choices))
+                                      range_flag=range_flag, choices=choices, later=later))
 
 
 _ge0 = (lambda a: a >= 0, "must be >= 0")
@@ -69,7 +71,7 @@ class Config:
     actor_critic: str = param("updated", "critic the actor loss reads: 'updated' (after this update's "
                               "critic step, as SB3 and CleanRL) or 'previous' (before it, as brax and the "
                               "original SAC: the two steps are then independent and XLA runs them side by "
-                              "side; docs/method.md)", static=True, choices=ACTOR_CRITICS)
+                              "side; docs/method.md)", static=True, choices=ACTOR_CRITICS, later=True)
     pr_ratio: int = param(10, "pr_sac: agent updates per adversary policy update (its critic learns "
                           "at every update)", static=True, low=1)
     sc_target: bool = param(True, "sc_sac: also take the critic's next value at the worst-case input",

@@ -224,3 +224,13 @@ def test_a_save_after_a_fallback_replaces_the_damaged_newer_checkpoint(reference
     run(cfg, out, seed=seed, resume=True, quiet=True, stop_after_chunks=1, checkpoint_every=4)
     assert checkpoint.steps(ckpt) == [12, 13]
     _resume_equals_reference(out, reference, f"resumed {out} at env step 3750/4500")
+
+
+def test_fingerprint_is_stable_across_fields_added_later():
+    """The checkpoint fingerprint of a config is what the version before ``actor_critic`` existed
+    computed (values pinned from commit 43765b4), so its run folders still resume; a later field
+    set away from its default does change it."""
+    from rsjax.checkpoint import fingerprint
+    assert fingerprint(make_config(env="point_acc", algo="sac"), 0) == "9899cfc6baeec44d"
+    assert fingerprint(make_config(env="hopper_acc", algo="rs_sac"), 3) == "960160f8e6d45008"
+    assert fingerprint(make_config(env="point_acc", algo="sac", actor_critic="previous"), 0) != "9899cfc6baeec44d"
