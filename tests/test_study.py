@@ -132,3 +132,14 @@ def test_attack_curves_of_a_study_resume_and_aggregate(tmp_path, capsys):
     capsys.readouterr()
     assert study.main(args) == rows                     # resumed from the piece's attack file
     assert "[attack] sac seed 0" not in capsys.readouterr().out
+
+
+def test_a_piece_made_before_a_later_field_matches_only_its_default():
+    from rsjax.config import make_config, to_dict
+    from rsjax.study.common import differing_fields
+    old = to_dict(make_config(env="point_acc", algo="sac"))
+    del old["actor_critic"]                      # as a piece written before the field existed
+    assert differing_fields(old, to_dict(make_config(env="point_acc", algo="sac"))) == []
+    assert differing_fields(old, to_dict(make_config(env="point_acc", algo="sac", actor_critic="previous"))) \
+        == ["actor_critic"]
+    assert differing_fields(old, to_dict(make_config(env="point_acc", algo="sac", gamma=0.9))) == ["gamma"]

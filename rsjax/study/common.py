@@ -98,8 +98,18 @@ def git_commit():
 
 
 def differing_fields(recorded: dict, now: dict):
-    """Fields both configs have whose values differ (a piece of other settings is not reused)."""
-    return [k for k in now if k in recorded and recorded[k] != now[k]]
+    """Fields whose values differ (a piece of other settings is not reused). A field the
+    recorded config lacks counts as its default if it was declared ``later`` (added after the
+    piece could have been made), and is otherwise not compared."""
+    from rsjax.config import FIELDS
+    out = []
+    for k, v in now.items():
+        if k in recorded:
+            if recorded[k] != v:
+                out.append(k)
+        elif k in FIELDS and FIELDS[k].metadata.get("later") and v != FIELDS[k].default:
+            out.append(k)
+    return out
 
 
 def score_fn(env, nets, mus, sigmas, episodes, eval_seed):
