@@ -187,7 +187,6 @@ class InventoryEnv(Env, task_spec=INVENTORY):     # context bounds, eval grid, D
                 "max_steps", "max_order", "min_order", "cap")
         return {k: ("inf" if getattr(self, k) == float("inf") else getattr(self, k)) for k in keys}
 
-
     # ------------------------------------------------------------------ params
     def make_params(self, mu, sigma) -> InventoryParams:
         """Training-simulator params (sample a training item and start per episode)."""

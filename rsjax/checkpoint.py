@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 from rsjax import io
-from rsjax.config import FIELDS, Config, to_dict
+from rsjax.config import FIELDS, Config, to_dict, with_later_defaults
 
 MANIFEST = "rsjax_manifest.json"
 
@@ -188,10 +188,8 @@ def _restore_step(mgr, directory, step, template, cfg, seed):
         raise _Unreadable(f"{step_dir}/meta is unreadable ({type(e).__name__})") from None
     if meta.get("fingerprint") != fingerprint(cfg, seed):
         now = to_dict(cfg)
-        then = meta.get("config", {})
-        diffs = [f"{k}: checkpoint={then.get(k)!r} vs now={v!r}" for k, v in now.items()
-                 if then.get(k) != v and not (k not in then and FIELDS[k].metadata.get("later")
-                                              and v == FIELDS[k].default)]
+        then = with_later_defaults(meta.get("config", {}))
+        diffs = [f"{k}: checkpoint={then.get(k)!r} vs now={v!r}" for k, v in now.items() if then.get(k) != v]
         if meta.get("seed") != int(seed):
             diffs.append(f"seed: checkpoint={meta.get('seed')!r} vs now={int(seed)!r}")
         raise CheckpointError(f"checkpoint {step_dir} was written by another configuration: "

@@ -252,6 +252,12 @@ def to_dict(cfg: Config) -> dict:
     return out
 
 
+def with_later_defaults(recorded: dict) -> dict:
+    """A recorded config dict with every field declared ``later`` that it lacks filled in at its
+    default (the value it had, in effect, before the field existed)."""
+    return {**{n: to_dict(Config())[n] for n, f in FIELDS.items() if f.metadata.get("later")}, **recorded}
+
+
 def from_dict(d: dict) -> Config:
     unknown = set(d) - set(FIELDS)
     if unknown:

@@ -100,16 +100,10 @@ def git_commit():
 def differing_fields(recorded: dict, now: dict):
     """Fields whose values differ (a piece of other settings is not reused). A field the
     recorded config lacks counts as its default if it was declared ``later`` (added after the
-    piece could have been made), and is otherwise not compared."""
-    from rsjax.config import FIELDS
-    out = []
-    for k, v in now.items():
-        if k in recorded:
-            if recorded[k] != v:
-                out.append(k)
-        elif k in FIELDS and FIELDS[k].metadata.get("later") and v != FIELDS[k].default:
-            out.append(k)
-    return out
+    piece could have been made, ``config.with_later_defaults``), and is otherwise not compared."""
+    from rsjax.config import with_later_defaults
+    recorded = with_later_defaults(recorded)
+    return [k for k in now if k in recorded and recorded[k] != now[k]]
 
 
 def score_fn(env, nets, mus, sigmas, episodes, eval_seed):
