@@ -8,6 +8,16 @@ the *normalised return* = return / (price * total demand of the window) (the
 share of the income a clairvoyant seller with free stock would earn; costs make
 it < 1), the fill rate (sold / demand) and the mean order.
 
+Order response (the paper's Fig. 6 in numbers, ``order_response``): on the
+held-out windows a *spike* is a day whose demand is at least ``SPIKE`` = 3
+average days (115 of the 1,500 held-out days). A spike stays in the context
+for three days (the observation holds the demands of t-2, t-1, t), so the
+policy's *lift* is its mean order on the days whose observed demands hold a
+spike minus its mean order on the other days, in units (average days of
+demand); a spike just before a window's first day counts too. It also reports the
+order-to-demand ratio (total ordered / total demand; below the fill rate means
+the stock is run down) and the fill rate of the spike days.
+
 Reference policy: base-stock (order-up-to) with level S in normalised units,
 ``order = clip(S - (stock + in transit), 0, max_order)`` (``envs_mjx.inventory.
 base_stock_action``). S is tuned on the training items' windows only (grid
@@ -51,6 +61,29 @@ def evaluate_windows(env, policy_fn, params, key=None):
     n = params.mu.shape[0]
     keys = jax.random.split(jax.random.PRNGKey(0) if key is None else key, n)
     return jax.vmap(lambda k, p: episode_stats(env, policy_fn, k, p))(keys, params)
+
+
+SPIKE = 3.0        # a spike: one day's demand of at least 3 average days
+
+
+def order_response(env, policy_fn, spike=SPIKE):
+    """How ``policy_fn``'s orders follow demand spikes on the held-out windows (module docstring):
+    dict(lift, order_spike, order_other, order_to_demand, spike_fill_rate, spike_days, context_days)."""
+    params, _ = env.test_params()
+    keys = jax.random.split(jax.random.PRNGKey(0), params.mu.shape[0])
+    ctx = jnp.asarray(env.context_idx)
+
+    def rec(state, out):           # the demands the order was placed on (days t-2, t-1, t) and what followed
+        return dict(seen=jnp.max(state.obs[ctx]), **{k: out.info[k] for k in ("demand", "sold", "order")})
+    t = jax.device_get(jax.jit(jax.vmap(lambda k, p: rollout(env, policy_fn, k, p, record=rec)))(keys, params))
+    d, sold, o, seen = (np.asarray(t[k], np.float64) for k in ("demand", "sold", "order", "seen"))  # (windows, days)
+    hit, in_ctx = d >= spike, seen >= spike
+    n_ctx = int(in_ctx.sum())
+    on = float(o[in_ctx].mean()) if n_ctx else float("nan")
+    off = float(o[~in_ctx].mean()) if n_ctx < o.size else float("nan")
+    return dict(lift=on - off, order_spike=on, order_other=off, order_to_demand=float(o.sum() / d.sum()),
+                spike_fill_rate=float(sold[hit].sum() / d[hit].sum()) if hit.any() else float("nan"),
+                spike_days=int(hit.sum()), context_days=n_ctx, spike=float(spike))
 
 
 def base_stock_policy(env, level):

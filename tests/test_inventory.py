@@ -334,3 +334,19 @@ def test_next_state_does_not_depend_on_the_newest_demand(env, fns):
     np.testing.assert_array_equal(np.asarray(pk[:, 0, :10]), np.broadcast_to(np.asarray(s1.obs[:10]), (8, 10)))
     assert np.all(np.abs(np.asarray(pk[:, 0, 10]) - float(s1.obs[10])) <= 0.5 + 1e-6)
     assert np.any(np.asarray(pk[:, 0, 10]) != float(s1.obs[10]))
+
+
+def test_order_response_counts_the_days_a_spike_is_in_the_context(env):
+    """A policy that orders 4 exactly while a day of >= 3 units is among the observed demands
+    (days t-2, t-1, t) has lift 4; a constant one has lift 0 and order/demand = its order / mean demand."""
+    from rsjax.inventory_eval import order_response
+    ctx = slice(env.lead_time + 1, env.lead_time + 4)
+    react = order_response(env, lambda obs: jnp.where(jnp.max(obs[ctx]) >= 3.0, 1.0, -1.0)[None])
+    assert react["spike_days"] > 50 and react["spike_days"] < react["context_days"] <= 3 * react["spike_days"]
+    assert react["order_spike"] == pytest.approx(4.0) and react["order_other"] == 0.0 and react["lift"] == 4.0
+    flat = order_response(env, lambda obs: jnp.zeros((1,)))                              # order 2 every day
+    params, _ = env.test_params()
+    seq, start = np.asarray(params.sequence, np.float64), np.asarray(params.start)
+    demand = np.stack([seq[i, s:s + env.max_steps] for i, s in enumerate(start)])
+    assert flat["lift"] == 0.0 and flat["order_to_demand"] == pytest.approx(2.0 * demand.size / demand.sum(), rel=1e-5)
+    assert flat["spike_days"] == int((demand >= 3.0).sum())

@@ -102,7 +102,11 @@ def test_inventory_study_pieces_against_base_stock(tmp_path, capsys):
     o, dem, _ = d["orders"]["base_stock"]
     assert len(o) == len(dem) == 100 and min(o) >= 0.0 and max(o) <= 4.0
     assert max(dem) > 10, "the orders figure shows the held-out window with the largest spike"
-    for f in ("inventory.csv", "normalised_returns.png", "orders.png", "sac/seed0.json", "sac/seed0_actor.npz"):
+    assert d["base_stock"]["response"]["lift"] > 0.5, "base-stock orders up after a spike sold its stock"
+    assert all(np.isfinite(r["spike_lift"]) and r["order_to_demand"] > 0 for r in d["runs"])
+    assert d["algos"]["sac"]["spike_lift_per_seed"] == [r["spike_lift"] for r in d["runs"] if r["algo"] == "sac"]
+    for f in ("inventory.csv", "normalised_returns.png", "spike_lift.png", "orders.png", "sac/seed0.json",
+              "sac/seed0_actor.npz"):
         assert os.path.exists(os.path.join(out, f)), f
     capsys.readouterr()
     study.main(args)

@@ -13,23 +13,15 @@ from __future__ import annotations
 import dataclasses
 import os
 
-import jax
 import numpy as np
 
 from rsjax import io
 from rsjax.attack import Search, attack
 from rsjax.config import from_dict
-from rsjax.study.common import progress
+from rsjax.study.common import load_actor, progress
 from rsjax.train import make_train
 
 EPS = (0.0, 0.1, 0.25, 0.5, 1.0)
-
-
-def load_actor(piece_path, nets):
-    """The final actor parameters saved next to a piece."""
-    treedef = jax.tree_util.tree_structure(nets.init(jax.random.PRNGKey(0))[0])
-    with np.load(piece_path.replace(".json", "_actor.npz")) as z:
-        return jax.tree_util.tree_unflatten(treedef, [z[f"arr_{j}"] for j in range(len(z.files))])
 
 
 def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(), force=False, log=print):

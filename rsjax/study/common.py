@@ -1,5 +1,5 @@
 """Pieces the studies share: progress lines with an ETA, training one resumable piece, recognising a
-finished piece, scoring policies on a (mu, sigma) grid, the code version of a result."""
+finished piece, a piece's saved actor, scoring policies on a (mu, sigma) grid, the code version of a result."""
 from __future__ import annotations
 
 import os
@@ -87,6 +87,13 @@ def curve_of(rows):
     """The training curve of a piece from its metrics rows (non-finite values as None)."""
     return {k: [r.get(k) if r.get(k) is None or np.isfinite(r[k]) else None for r in rows]
             for k in ("env_steps", "episode_return", "critic_loss", "alpha", "q_mean")}
+
+
+def load_actor(piece_path, nets):
+    """The final actor parameters saved next to a piece (``seed{S}_actor.npz``)."""
+    treedef = jax.tree_util.tree_structure(nets.init(jax.random.PRNGKey(0))[0])
+    with np.load(piece_path.replace(".json", "_actor.npz")) as z:
+        return jax.tree_util.tree_unflatten(treedef, [z[f"arr_{j}"] for j in range(len(z.files))])
 
 
 def git_commit():

@@ -3,7 +3,8 @@
 the 5 held-out items' fixed windows (``ALGO/seed{S}.json`` + ``_actor.npz``, skipped once finished; each
 records the task's settings, ``env_settings``, and one made under other settings is refused);
 ``summarise_inventory`` sets them against the base-stock policy tuned on the training items
-(``rsjax.inventory_eval``) and writes inventory.csv/.json, normalised_returns.png and orders.png."""
+(``rsjax.inventory_eval``), with each policy's order response to demand spikes (``order_response``, from
+the saved actors), and writes inventory.csv/.json, normalised_returns.png, spike_lift.png and orders.png."""
 from __future__ import annotations
 
 import os
@@ -14,9 +15,9 @@ import numpy as np
 
 import envs_mjx
 from rsjax import io
-from rsjax.config import make_config, to_dict
+from rsjax.config import from_dict, make_config, to_dict
 from rsjax.rollout import rollout
-from rsjax.study.common import curve_of, git_commit, run_pieces, train_piece
+from rsjax.study.common import curve_of, git_commit, load_actor, run_pieces, train_piece
 from rsjax.run import programs
 
 
@@ -93,10 +94,22 @@ def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=Non
     return summarise_inventory(out, algos, seeds, log=log)
 
 
+RESPONSE_COLUMNS = ("lift", "order_to_demand", "spike_fill_rate")   # of ``inventory_eval.order_response``
+
+
+def _piece_response(piece, path):
+    """``order_response`` of a piece's saved final actor (held-out windows)."""
+    from rsjax.inventory_eval import order_response
+
+    train = programs(from_dict(piece["config"]))[0]
+    actor = load_actor(path, train.nets)
+    return order_response(train.env, lambda obs: train.nets.deterministic(actor, obs))
+
+
 def summarise_inventory(out: str, algos, seeds, log=print):
     """The finished pieces in ``out`` against the tuned base-stock policy (files: module docstring)."""
     from rsjax import plots
-    from rsjax.inventory_eval import base_stock_policy, baseline_report
+    from rsjax.inventory_eval import base_stock_policy, baseline_report, order_response
 
     rows, orders, missing, budget = [], {}, [], ""
     for algo in algos:
@@ -106,8 +119,10 @@ def summarise_inventory(out: str, algos, seeds, log=print):
                 missing.append(f"{algo} seed {seed}")
                 continue
             p = io.read_json(path)
-            rows.append({k: p[k] for k in ("algo", "seed", "test_normalised", "train_normalised", "test_return",
-                                           "test_fill_rate", "test_mean_order")})
+            resp = _piece_response(p, path)
+            rows.append({**{k: p[k] for k in ("algo", "seed", "test_normalised", "train_normalised", "test_return",
+                                              "test_fill_rate", "test_mean_order")},
+                         **{f"spike_{k}" if k == "lift" else k: resp[k] for k in RESPONSE_COLUMNS}})
             orders.setdefault(algo, p["orders"])
             budget = budget or f"{p['config']['total_steps'] // 1000}k steps"
     env = envs_mjx.make("inventory")
@@ -115,33 +130,45 @@ def summarise_inventory(out: str, algos, seeds, log=print):
     first, label = _spike_window(env)
     orders["base_stock"] = io.clean(jax.device_get(
         jax.jit(lambda q: _orders_along(env, base_stock_policy(env, bs["level"]), q))(first)))
+    bs_resp = order_response(env, base_stock_policy(env, bs["level"]))
     done = [a for a in algos if any(r["algo"] == a for r in rows)]
     summary = {"held_out_sequence": list(map(str, label)), "runs": rows, "missing": missing, "budget": budget,
                "base_stock": {"level": bs["level"], "test_normalised": bs["test"]["normalised_return"],
-                              "train_normalised": bs["train"]["normalised_return"]},
-               "algos": {}, "orders": orders}
+                              "train_normalised": bs["train"]["normalised_return"], "response": bs_resp},
+               "spike": bs_resp["spike"], "algos": {}, "orders": orders}
     for algo in done:
-        v = [r["test_normalised"] for r in rows if r["algo"] == algo]
-        summary["algos"][algo] = {"test_normalised_mean": float(np.mean(v)), "test_normalised_std": float(np.std(v)),
-                                  "test_normalised_per_seed": v, "seeds": [r["seed"] for r in rows if r["algo"] == algo]}
+        mine = [r for r in rows if r["algo"] == algo]
+        summary["algos"][algo] = {"seeds": [r["seed"] for r in mine]}
+        for k in ("test_normalised", "spike_lift", "order_to_demand", "spike_fill_rate"):
+            v = [r[k] for r in mine]
+            summary["algos"][algo].update({f"{k}_mean": float(np.mean(v)), f"{k}_std": float(np.std(v)),
+                                           f"{k}_per_seed": v})
     io.write_json(os.path.join(out, "inventory.json"), summary)
     io.write_csv(os.path.join(out, "inventory.csv"), rows,
                  header=["algo", "seed", "test_normalised", "train_normalised", "test_return", "test_fill_rate",
-                         "test_mean_order"])
+                         "test_mean_order", "spike_lift", "order_to_demand", "spike_fill_rate"])
     names = done + ["base_stock"]
     means = [summary["algos"][n]["test_normalised_mean"] for n in done] + [bs["test"]["normalised_return"]]
     stds = [summary["algos"][n]["test_normalised_std"] for n in done] + [0.0]
     plots.errorbar_plot(None, means, stds, os.path.join(out, "normalised_returns.png"),
                         ylabel="normalised return (held-out items)", labels=names,
                         title=f"inventory: held-out items ({budget}; error bars: std over seeds)")
+    lifts = [summary["algos"][n]["spike_lift_mean"] for n in done] + [bs_resp["lift"]]
+    lift_std = [summary["algos"][n]["spike_lift_std"] for n in done] + [0.0]
+    plots.errorbar_plot(None, lifts, lift_std, os.path.join(out, "spike_lift.png"),
+                        ylabel="order lift on spike days (units)", labels=names,
+                        title=f"inventory: mean order with a demand spike (>= {bs_resp['spike']:g} average days) in "
+                              f"the context\nminus without, held-out items ({budget}; error bars: std over seeds)")
     plots.orders_plot(orders, os.path.join(out, "orders.png"),
                       title=f"orders along held-out item {label[0]}, days {label[1]}+ ({budget})\n"
                             f"the held-out window with the largest spike; the first seed of each algorithm")
     for algo, s in summary["algos"].items():
         log(f"[inventory] {algo}: held-out normalised return {s['test_normalised_mean']:.3f} "
-            f"+- {s['test_normalised_std']:.3f} ({len(s['seeds'])} seeds)")
+            f"+- {s['test_normalised_std']:.3f}, spike lift {s['spike_lift_mean']:.2f} +- {s['spike_lift_std']:.2f}, "
+            f"order/demand {s['order_to_demand_mean']:.2f} ({len(s['seeds'])} seeds)")
     log(f"[inventory] base-stock (S = {bs['level']:g}): held-out normalised return "
-        f"{bs['test']['normalised_return']:.3f}; wrote {out}")
+        f"{bs['test']['normalised_return']:.3f}, spike lift {bs_resp['lift']:.2f}, order/demand "
+        f"{bs_resp['order_to_demand']:.2f}; wrote {out}")
     if missing:
         log(f"[inventory] missing: {', '.join(missing)}")
     return summary
