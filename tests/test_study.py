@@ -29,6 +29,14 @@ def test_robustness_study_writes_pieces_and_resumes(tmp_path, capsys):
     np.testing.assert_allclose(np.asarray(pieces[0]["per_policy"]).mean(0), sc[0], rtol=1e-5)
     assert pieces[0]["kept_chunks"] == [3, 4]
     np.testing.assert_allclose(s["algos"]["rs_sac"]["grid_average_mean"], sc.mean(), rtol=1e-6)
+    rs, sac = s["algos"]["rs_sac"], s["algos"]["sac"]
+    cols = sc.mean(0).mean(0)                                   # mean over seeds, then over mu, per sigma
+    np.testing.assert_allclose(rs["sigma_column_means"], cols, rtol=1e-6)
+    np.testing.assert_allclose(rs["sigma_ratio"], cols[-1] / cols[0], rtol=1e-6)
+    assert rs["cells_above"]["sac"] == int((np.asarray(rs["mean_grid"]) > np.asarray(sac["mean_grid"])).sum())
+    assert rs["cells_above"]["sac"] + sac["cells_above"]["rs_sac"] <= 4
+    final = [np.nanmean([np.nan if v is None else v for v in p["curve"]["episode_return"]][-10:]) for p in pieces]
+    np.testing.assert_allclose(rs["final_train_return_per_seed"], final, rtol=1e-6)
     assert pieces[0]["config"]["beta"] == 0.3
     assert json.load(open(os.path.join(out, "sac", "seed0.json")))["config"]["beta"] == 0.0
     capsys.readouterr()

@@ -105,8 +105,25 @@ def robustness(*, env: str, out: str, algos=ROBUSTNESS_ALGOS, seeds=(0, 1, 2), o
     return summarise_robustness(out, env, algos, seeds, fixed_mu, log=log)
 
 
+FINAL_CHUNKS = 10      # the nominal training return at the end: mean of the last 10 chunks' episode returns
+
+
+def _shape(mean_grid, train_return):
+    """How an algorithm's mean grid falls with sigma and where its nominal training ended:
+    ``sigma_column_means`` (mean over mu per sigma), ``sigma_ratio`` = the largest sigma's column
+    mean / the smallest's, ``final_train_return`` (per seed: mean of the last FINAL_CHUNKS chunks)."""
+    cols = np.asarray(mean_grid).mean(axis=0)
+    final = [float(np.nanmean(np.asarray(r, float)[-FINAL_CHUNKS:])) for r in train_return]
+    return {"sigma_column_means": cols.tolist(), "sigma_ratio": float(cols[-1] / cols[0]),
+            "final_train_return_per_seed": final, "final_train_return_mean": float(np.mean(final))}
+
+
 def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=print):
-    """Aggregate the pieces present in ``out`` into summary.json, grid_average.csv and the figures."""
+    """Aggregate the pieces present in ``out`` into summary.json, grid_average.csv and the figures.
+
+    Per algorithm summary.json holds the grid average (mean, std and per seed), the mean grid,
+    its sigma shape and final nominal training return (``_shape``), and ``cells_above``: for
+    every other algorithm, in how many cells its mean grid is higher."""
     from rsjax import plots
 
     results, missing = {}, []
@@ -143,11 +160,14 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
         summary["algos"][algo] = {"seeds": d["seeds"], "grid_average_mean": float(avg.mean()),
                                   "grid_average_std": float(avg.std()),
                                   "grid_average_per_seed": avg.tolist(), "mean_grid": sc.mean(0).tolist(),
-                                  "train_wall_s": d["train_wall_s"]}
+                                  "train_wall_s": d["train_wall_s"], **_shape(sc.mean(0), d["train_return"])}
         plots.heatmap(sc.mean(0), mus, sigmas, os.path.join(out, f"heatmap_{algo}.png"),
                       title=f"{env} {algo}: mean return over {len(d['seeds'])} seed{'s' * (len(d['seeds']) != 1)}"
                             f"\n({budget})",
                       train_context=(cfg["mu"], cfg["sigma"]))
+    for algo, a in summary["algos"].items():
+        a["cells_above"] = {o: int((np.asarray(a["mean_grid"]) > np.asarray(b["mean_grid"])).sum())
+                            for o, b in summary["algos"].items() if o != algo}
     io.write_csv(os.path.join(out, "grid_average.csv"),
                  [[algo, f"{s['grid_average_mean']:.3f}", f"{s['grid_average_std']:.3f}", len(s["seeds"]),
                    " ".join(f"{v:.2f}" for v in s["grid_average_per_seed"])] for algo, s in summary["algos"].items()],
