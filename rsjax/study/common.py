@@ -96,12 +96,21 @@ def load_actor(piece_path, nets):
         return jax.tree_util.tree_unflatten(treedef, [z[f"arr_{j}"] for j in range(len(z.files))])
 
 
-def git_commit():
+def _head_commit():
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                               cwd=os.path.dirname(os.path.abspath(__file__)), timeout=10).stdout.strip()
     except Exception:  # noqa: BLE001
         return ""
+
+
+_LOADED_COMMIT = _head_commit()     # read when the study code is imported, not when a piece is written
+
+
+def git_commit():
+    """The commit of the code this process loaded (a checkout moved while a study runs does not
+    change what a piece records)."""
+    return _LOADED_COMMIT
 
 
 def differing_fields(recorded: dict, now: dict):
