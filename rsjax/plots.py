@@ -69,15 +69,17 @@ def heatmap(values, mus, sigmas, path, title="", train_context=None):
 def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False, labels=None):
     fig, ax = plt.subplots(figsize=(6, 3.5))
     if labels is not None:                       # categorical x
-        ax.bar(range(len(mean)), mean, yerr=std, capsize=4, color="tab:blue", alpha=0.8)
+        bars = ax.bar(range(len(mean)), mean, yerr=std, capsize=4, color="tab:blue", alpha=0.8)
         ax.set_xticks(range(len(mean)), labels)
+        ax.bar_label(bars, [f"{m:.3g} +- {d:.2g}" for m, d in zip(mean, std)], label_type="center", fontsize=8,
+                     color="white")                      # the values, readable where the bars differ little
     else:
         ax.errorbar(x, mean, yerr=std, marker="o", capsize=4)
         if logx:
             ax.set_xscale("log")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -132,17 +134,20 @@ def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir, subtitle="")
 
 
 def orders_plot(orders, path, title=""):
-    """orders: name -> (order, demand, stock) per step; demand drawn once, in grey."""
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    """orders: name -> (order, demand, stock) per step. Demand on top (its spikes reach ~30 units),
+    each policy's orders below on their own scale (at most max_order), sharing the day axis."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5), sharex=True, gridspec_kw={"height_ratios": [1, 1.4]})
     first = next(iter(orders.values()))
-    ax.plot(first[1], color="0.6", lw=1.5, label="demand")
+    top.plot(first[1], color="0.4", lw=1.2)
+    top.set_ylabel("demand (units)")
+    top.set_title(title, fontsize=10)
     for name, (o, _, _) in orders.items():
-        ax.plot(o, lw=1.2, label=f"{name} order")
-    ax.set_xlabel("day")
-    ax.set_ylabel("units (normalised)")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+        bottom.plot(o, lw=1.2, label=name)
+    bottom.set_xlabel("day")
+    bottom.set_ylabel("order (units)")
+    bottom.legend(fontsize=8, ncol=len(orders))
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

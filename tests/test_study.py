@@ -33,6 +33,8 @@ def test_robustness_study_writes_pieces_and_resumes(tmp_path, capsys):
     cols = sc.mean(0).mean(0)                                   # mean over seeds, then over mu, per sigma
     np.testing.assert_allclose(rs["sigma_column_means"], cols, rtol=1e-6)
     np.testing.assert_allclose(rs["sigma_ratio"], cols[-1] / cols[0], rtol=1e-6)
+    per_seed = sc.mean(1)                                       # (seeds, sigma)
+    np.testing.assert_allclose(rs["sigma_ratio_per_seed"], per_seed[:, -1] / per_seed[:, 0], rtol=1e-6)
     assert rs["cells_above"]["sac"] == int((np.asarray(rs["mean_grid"]) > np.asarray(sac["mean_grid"])).sum())
     assert rs["cells_above"]["sac"] + sac["cells_above"]["rs_sac"] <= 4
     final = [np.nanmean([np.nan if v is None else v for v in p["curve"]["episode_return"]][-10:]) for p in pieces]

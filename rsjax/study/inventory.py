@@ -157,8 +157,8 @@ def summarise_inventory(out: str, algos, seeds, log=print):
     lift_std = [summary["algos"][n]["spike_lift_std"] for n in done] + [0.0]
     plots.errorbar_plot(None, lifts, lift_std, os.path.join(out, "spike_lift.png"),
                         ylabel="order lift on spike days (units)", labels=names,
-                        title=f"inventory: mean order with a demand spike (>= {bs_resp['spike']:g} average days) in "
-                              f"the context\nminus without, held-out items ({budget}; error bars: std over seeds)")
+                        title=f"inventory, held-out items ({budget})\nmean order with a spike (>= {bs_resp['spike']:g} "
+                              f"average days) in the context minus without\nerror bars: std over seeds")
     plots.orders_plot(orders, os.path.join(out, "orders.png"),
                       title=f"orders along held-out item {label[0]}, days {label[1]}+ ({budget})\n"
                             f"the held-out window with the largest spike; the first seed of each algorithm")

@@ -108,14 +108,20 @@ def robustness(*, env: str, out: str, algos=ROBUSTNESS_ALGOS, seeds=(0, 1, 2), o
 FINAL_CHUNKS = 10      # the nominal training return at the end: mean of the last 10 chunks' episode returns
 
 
-def _shape(mean_grid, train_return):
-    """How an algorithm's mean grid falls with sigma and where its nominal training ended:
-    ``sigma_column_means`` (mean over mu per sigma), ``sigma_ratio`` = the largest sigma's column
-    mean / the smallest's, ``final_train_return`` (per seed: mean of the last FINAL_CHUNKS chunks)."""
-    cols = np.asarray(mean_grid).mean(axis=0)
+def _shape(scores, train_return):
+    """How an algorithm's grids (seeds, mu, sigma) fall with sigma and where its nominal training
+    ended: ``sigma_column_means`` (of the mean grid, mean over mu per sigma), ``sigma_ratio`` = its
+    largest sigma's column mean / its smallest's, the same ratio per seed (``sigma_ratio_per_seed``,
+    its mean and std), and ``final_train_return`` (per seed: mean of the last FINAL_CHUNKS chunks)."""
+    per_seed_cols = np.asarray(scores).mean(axis=1)                              # (seeds, sigma)
+    cols = per_seed_cols.mean(axis=0)
+    ratios = per_seed_cols[:, -1] / per_seed_cols[:, 0]
     final = [float(np.nanmean(np.asarray(r, float)[-FINAL_CHUNKS:])) for r in train_return]
     return {"sigma_column_means": cols.tolist(), "sigma_ratio": float(cols[-1] / cols[0]),
-            "final_train_return_per_seed": final, "final_train_return_mean": float(np.mean(final))}
+            "sigma_ratio_per_seed": ratios.tolist(), "sigma_ratio_seed_mean": float(ratios.mean()),
+            "sigma_ratio_seed_std": float(ratios.std()),
+            "final_train_return_per_seed": final, "final_train_return_mean": float(np.mean(final)),
+            "final_train_return_std": float(np.std(final))}
 
 
 def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=print):
@@ -160,7 +166,7 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
         summary["algos"][algo] = {"seeds": d["seeds"], "grid_average_mean": float(avg.mean()),
                                   "grid_average_std": float(avg.std()),
                                   "grid_average_per_seed": avg.tolist(), "mean_grid": sc.mean(0).tolist(),
-                                  "train_wall_s": d["train_wall_s"], **_shape(sc.mean(0), d["train_return"])}
+                                  "train_wall_s": d["train_wall_s"], **_shape(sc, d["train_return"])}
         plots.heatmap(sc.mean(0), mus, sigmas, os.path.join(out, f"heatmap_{algo}.png"),
                       title=f"{env} {algo}: mean return over {len(d['seeds'])} seed{'s' * (len(d['seeds']) != 1)}"
                             f"\n({budget})",
