@@ -71,9 +71,8 @@ def main(argv=None):
         print(f"{algo:8s} {'identical' if not diff else 'DIFFERS: ' + ', '.join(diff)}")
     rec = dict(env=a.env, steps=a.steps, learning_starts=a.learning_starts, seed=a.seed,
                trees={os.path.abspath(t): c for t, c in trees.items()}, rows=rows)
-    os.makedirs(os.path.dirname(a.json), exist_ok=True)
-    with open(a.json, "w") as f:
-        json.dump(rec, f, indent=1)
+    from rsjax import io
+    io.write_json(a.json, rec)
     print(f"wrote {a.json}")
 
 
