@@ -46,6 +46,7 @@ class TaskSpec:
     eval_mu: Tuple[float, ...]
     eval_sigma: Tuple[float, ...]
     context: ContextSpec
+    reward_scale: float = 1.0        # the learner's reward multiplier (config.reward_scale's default)
 
 
 # Hopper-acc, HalfCheetah-acc and point_acc (lead_car.py): the context is the lead speed v, the last entry.
@@ -67,4 +68,7 @@ ANT_CROSS = TaskSpec(
 INVENTORY = TaskSpec(
     mu=0.0, sigma=0.0, dr_low=(-0.25, 0.0), dr_high=(0.25, 0.5),
     eval_mu=(-0.5, -0.25, 0.0, 0.25, 0.5), eval_sigma=(0.0, 0.25, 0.5, 1.0),
-    context=ContextSpec(idx=(-3, -2, -1), low=(0.0,) * 3, high=(DEFAULT_CAP,) * 3, perturb=(2,)))
+    context=ContextSpec(idx=(-3, -2, -1), low=(0.0,) * 3, high=(DEFAULT_CAP,) * 3, perturb=(2,)),
+    # rewards / price (60): the learner sees the normalised units, in which the entropy bonus at
+    # alpha ~ 1 is not dwarfed (docs/results.md, "The entropy temperature runs away")
+    reward_scale=1.0 / 60.0)

@@ -27,11 +27,12 @@ def field_of(flag: str) -> str:
 
 
 def _task_defaults(field: str) -> str:
-    """Per-task defaults of mu / sigma / the DR range, from the static task specs."""
+    """Per-task defaults of mu / sigma / reward_scale / the DR range, from the static task specs."""
     parts = []
     for name in envs_mjx.NAMES:
         s = envs_mjx.spec(name)
-        v = {"mu": s.mu, "sigma": s.sigma, "dr-mu": f"{s.dr_low[0]:g} {s.dr_high[0]:g}",
+        v = {"mu": s.mu, "sigma": s.sigma, "reward_scale": s.reward_scale,
+             "dr-mu": f"{s.dr_low[0]:g} {s.dr_high[0]:g}",
              "dr-sigma": f"{s.dr_low[1]:g} {s.dr_high[1]:g}"}[field]
         parts.append(f"{name} {v:g}" if isinstance(v, float) else f"{name} {v}")
     return "; ".join(parts)
@@ -56,7 +57,7 @@ def add_config_flags(p: argparse.ArgumentParser, sweepable=()):
             p.add_argument(f"--{flag}", default=None, choices=md["choices"], help=f"{md['help']} (default {default})")
             continue
         typ = int if name in STATIC_FIELDS else float
-        shown = f"per task: {_task_defaults(name)}" if name in ("mu", "sigma") else default
+        shown = f"per task: {_task_defaults(name)}" if name in ("mu", "sigma", "reward_scale") else default
         hlp = md["help"].replace(" (default: the task's nominal)", "")
         if flag in sweepable:
             p.add_argument(f"--{flag}", type=typ, nargs="+", default=None,

@@ -87,6 +87,10 @@ class Config:
     polyak: float = param(5e-3, "Polyak coefficient of the target critics",
                           check=(lambda a: (a > 0) & (a <= 1), "must be in (0, 1]"))
     init_alpha: float = param(1.0, "initial entropy temperature", check=_gt0)
+    reward_scale: float = param(1.0, "the learner's reward multiplier: the replay buffer holds reward x "
+                                "reward_scale and the RS softmin temperature is tau x reward_scale, so the "
+                                "target is the unscaled one x reward_scale; reported returns are unscaled "
+                                "(default: the task's)", check=_gt0, later=True)
     mu: float = param(0.0, "training context process: mean of the per-step context change "
                       "(default: the task's nominal)")
     sigma: float = param(0.2, "training context process: its standard deviation (default: the task's "
@@ -200,7 +204,7 @@ def make_config(**kwargs) -> Config:
 
     The algorithm's declared defaults apply first (the SAC-type algorithms:
     beta = 0, K = 0). ``mu``/``sigma`` left out become the task's nominal
-    context process; for ``dr_sac`` DR bounds left out (or NaN) become the
+    context process and ``reward_scale`` the task's; for ``dr_sac`` DR bounds left out (or NaN) become the
     task's range (other algorithms do not read them and keep NaN).
     """
     import envs_mjx
@@ -217,6 +221,7 @@ def make_config(**kwargs) -> Config:
     if spec is not None:
         kwargs.setdefault("mu", spec.mu)
         kwargs.setdefault("sigma", spec.sigma)
+        kwargs.setdefault("reward_scale", spec.reward_scale)
     cfg = Config(**kwargs)
     variant = algos.REGISTRY.get(cfg.algo)
     if spec is not None and variant is not None and "dr_mu_low" in variant.fields:

@@ -68,7 +68,7 @@ def critic_target(nets: Networks, variant, agent: AgentState, batch, key, cfg, e
         lambda o, k: nets.policy(agent.actor, o, k), lambda o, a: nets.q_min(agent.target, o, a),
         target_policy=lambda o, k: nets.policy(agent.actor, o, k, dtype),
         target_q=lambda o, a: nets.q_min(agent.target, o, a, dtype),
-        alpha=alpha, gamma=cfg.gamma, beta=cfg.beta, c=cfg.c, tau=cfg.tau,
+        alpha=alpha, gamma=cfg.gamma, beta=cfg.beta, c=cfg.c, tau=cfg.tau * cfg.reward_scale,
         K=cfg.K if (variant.robust and cfg.K > 0) else 0, context_idx=env.perturb_idx,
         low=env.perturb_low, high=env.perturb_high)
     if variant.mix_target is not None:

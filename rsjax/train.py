@@ -112,7 +112,7 @@ def make_train(config: Config) -> Trainer:
             action, stats = act(ts, key, cfg)
             stats = dict(stats)
         env_state, out = step_autoreset_batch(env, ts.env_state, action, _sampler(cfg))
-        buffer = replay.add(ts.buffer, dict(obs=obs, action=action, reward=out.reward,
+        buffer = replay.add(ts.buffer, dict(obs=obs, action=action, reward=out.reward * cfg.reward_scale,
                                             next_obs=out.next_obs, terminated=out.terminated))
         done = jnp.maximum(out.terminated, out.truncated)
         ep_return = ts.ep_return + out.reward

@@ -87,6 +87,30 @@ def test_beta_zero_target_equals_sac_target_exactly():
     assert float(jnp.max(jnp.abs(y_rob - y_sac))) > 1e-4
 
 
+def test_reward_scale_scales_the_whole_target():
+    """reward_scale s: rewards x s in the buffer and tau x s in the softmin give s x the unscaled
+    target when the critics and alpha are s times larger too (the scaled problem's own values), so
+    a task's reward_scale changes the learner's units and nothing else (docs/results.md)."""
+    env = envs_mjx.make("point_acc")
+    nets = Networks(env.obs_size, env.action_size, (32, 32))
+    agent, batch = _batch_and_agent(env, nets, jax.random.PRNGKey(12))
+    s = 1.0 / 60.0
+    last = sorted(agent.target["params"]["MLP_0"], key=lambda n: int(n.split("_")[1]))[-1]
+    scaled_target = jax.tree_util.tree_map(lambda x: x, agent.target)
+    for leaf in ("kernel", "bias"):
+        scaled_target["params"]["MLP_0"][last][leaf] = agent.target["params"]["MLP_0"][last][leaf] * s
+    scaled = agent.replace(target=scaled_target, log_alpha=agent.log_alpha + jnp.log(s))
+    cfg = make_config(env="point_acc", algo="rs_sac", beta=0.3, K=8, tau=0.05, target_dtype="float32")
+    f = jax.jit(lambda ag, b, c: sac.critic_target(nets, algos.get(c.algo), ag, b, jax.random.PRNGKey(3), c, env))
+    y = f(agent, batch, cfg)
+    y_s = f(scaled, dict(batch, reward=batch["reward"] * s), cfg.replace(reward_scale=s))
+    np.testing.assert_allclose(np.asarray(y_s), s * np.asarray(y), rtol=2e-4, atol=1e-6)
+    # without the temperature's conversion the softmin is another operator (the test could fail)
+    y_raw = f(scaled, dict(batch, reward=batch["reward"] * s), cfg)
+    assert float(jnp.max(jnp.abs(y_raw - s * y))) > 10 * float(jnp.max(jnp.abs(y_s - s * y)))
+    assert make_config(env="inventory").reward_scale == s and make_config(env="hopper_acc").reward_scale == 1.0
+
+
 def test_target_matches_hand_computation():
     """E7 written out with explicit loops over k for one tiny case."""
     obs_next = jnp.array([[0.3, -2.0, 1.0]])

@@ -164,3 +164,16 @@ def test_cli_errors_are_clear(capsys):
     with pytest.raises(SystemExit) as e:
         train_cli.main(["--resume", "/nonexistent/run"])
     assert "not a run folder" in str(e.value)
+
+
+def test_reward_scale_scales_the_buffer_not_the_reported_returns(small_kwargs):
+    """The replay buffer holds reward x reward_scale; the episode returns a run reports stay in the
+    task's units (same random prefill, one compiled program for both scales)."""
+    cfg = make_config(**{**small_kwargs, "learning_starts": 300})
+    _, init, _ = programs(cfg)
+    a = init(jax.random.PRNGKey(4), cfg)
+    b = init(jax.random.PRNGKey(4), cfg.replace(reward_scale=0.5))
+    ra, rb = np.asarray(a.buffer.data["reward"]), np.asarray(b.buffer.data["reward"])
+    assert np.any(ra != 0) and int(a.buffer.size) == 300
+    np.testing.assert_array_equal(rb, 0.5 * ra)
+    np.testing.assert_array_equal(np.asarray(a.ep_return), np.asarray(b.ep_return))
