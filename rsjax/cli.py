@@ -6,7 +6,7 @@ import argparse
 
 import envs_mjx
 from rsjax import algos
-from rsjax.config import FIELDS, PAPER_BUDGET, STATIC_FIELDS, TUNABLE_FIELDS, Config
+from rsjax.config import FIELDS, PAPER_BUDGET, STATIC_FIELDS, TASK_FIELDS, TUNABLE_FIELDS, Config
 
 _D = Config()
 _SPECIAL = ("env", "algo", "hidden", "sc_target")   # flags of their own shape
@@ -31,9 +31,8 @@ def _task_defaults(field: str) -> str:
     parts = []
     for name in envs_mjx.NAMES:
         s = envs_mjx.spec(name)
-        v = {"mu": s.mu, "sigma": s.sigma, "reward_scale": s.reward_scale,
-             "dr-mu": f"{s.dr_low[0]:g} {s.dr_high[0]:g}",
-             "dr-sigma": f"{s.dr_low[1]:g} {s.dr_high[1]:g}"}[field]
+        v = getattr(s, field) if field in TASK_FIELDS else {"dr-mu": f"{s.dr_low[0]:g} {s.dr_high[0]:g}",
+                                                            "dr-sigma": f"{s.dr_low[1]:g} {s.dr_high[1]:g}"}[field]
         parts.append(f"{name} {v:g}" if isinstance(v, float) else f"{name} {v}")
     return "; ".join(parts)
 
@@ -57,8 +56,8 @@ def add_config_flags(p: argparse.ArgumentParser, sweepable=()):
             p.add_argument(f"--{flag}", default=None, choices=md["choices"], help=f"{md['help']} (default {default})")
             continue
         typ = int if name in STATIC_FIELDS else float
-        shown = f"per task: {_task_defaults(name)}" if name in ("mu", "sigma", "reward_scale") else default
-        hlp = md["help"].replace(" (default: the task's nominal)", "")
+        shown = f"per task: {_task_defaults(name)}" if name in TASK_FIELDS else default
+        hlp = md["help"].replace(" (default: the task's nominal)", "").replace(" (default: the task's)", "")
         if flag in sweepable:
             p.add_argument(f"--{flag}", type=typ, nargs="+", default=None,
                            help=f"{hlp}; several values sweep (default {shown})")

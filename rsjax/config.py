@@ -30,6 +30,7 @@ _NAN = float("nan")
 TARGET_DTYPES = ("float32", "bfloat16")
 ACTOR_CRITICS = ("updated", "previous")
 DR_FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
+TASK_FIELDS = ("mu", "sigma", "reward_scale")     # default: the task spec's attribute of the same name
 
 
 def param(default, help, *, static=False, check=None, what=None, flag=None, low=None, range_flag=None,
@@ -219,9 +220,8 @@ def make_config(**kwargs) -> Config:
     name = kwargs.get("env", Config.env)
     spec = envs_mjx.spec(name) if name in envs_mjx.NAMES else None    # (unknown: reported by validate)
     if spec is not None:
-        kwargs.setdefault("mu", spec.mu)
-        kwargs.setdefault("sigma", spec.sigma)
-        kwargs.setdefault("reward_scale", spec.reward_scale)
+        for name in TASK_FIELDS:
+            kwargs.setdefault(name, getattr(spec, name))
     cfg = Config(**kwargs)
     variant = algos.REGISTRY.get(cfg.algo)
     if spec is not None and variant is not None and "dr_mu_low" in variant.fields:
@@ -260,7 +260,8 @@ def to_dict(cfg: Config) -> dict:
 def with_later_defaults(recorded: dict) -> dict:
     """A recorded config dict with every field declared ``later`` that it lacks filled in at its
     default (the value it had, in effect, before the field existed)."""
-    return {**{n: to_dict(Config())[n] for n, f in FIELDS.items() if f.metadata.get("later")}, **recorded}
+    defaults = to_dict(Config())
+    return {**{n: defaults[n] for n, f in FIELDS.items() if f.metadata.get("later")}, **recorded}
 
 
 def from_dict(d: dict) -> Config:

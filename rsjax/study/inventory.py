@@ -94,7 +94,8 @@ def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=Non
     return summarise_inventory(out, algos, seeds, log=log)
 
 
-RESPONSE_COLUMNS = ("lift", "order_to_demand", "spike_fill_rate")   # of ``inventory_eval.order_response``
+RESPONSE_COLUMNS = {"spike_lift": "lift", "order_to_demand": "order_to_demand",     # column: key of
+                    "spike_fill_rate": "spike_fill_rate"}                            # ``order_response``
 
 
 def _piece_response(piece, path):
@@ -122,7 +123,7 @@ def summarise_inventory(out: str, algos, seeds, log=print):
             resp = _piece_response(p, path)
             rows.append({**{k: p[k] for k in ("algo", "seed", "test_normalised", "train_normalised", "test_return",
                                               "test_fill_rate", "test_mean_order")},
-                         **{f"spike_{k}" if k == "lift" else k: resp[k] for k in RESPONSE_COLUMNS}})
+                         **{col: resp[k] for col, k in RESPONSE_COLUMNS.items()}})
             orders.setdefault(algo, p["orders"])
             budget = budget or f"{p['config']['total_steps'] // 1000}k steps"
     env = envs_mjx.make("inventory")
@@ -139,14 +140,14 @@ def summarise_inventory(out: str, algos, seeds, log=print):
     for algo in done:
         mine = [r for r in rows if r["algo"] == algo]
         summary["algos"][algo] = {"seeds": [r["seed"] for r in mine]}
-        for k in ("test_normalised", "spike_lift", "order_to_demand", "spike_fill_rate"):
+        for k in ("test_normalised", *RESPONSE_COLUMNS):
             v = [r[k] for r in mine]
             summary["algos"][algo].update({f"{k}_mean": float(np.mean(v)), f"{k}_std": float(np.std(v)),
                                            f"{k}_per_seed": v})
     io.write_json(os.path.join(out, "inventory.json"), summary)
     io.write_csv(os.path.join(out, "inventory.csv"), rows,
                  header=["algo", "seed", "test_normalised", "train_normalised", "test_return", "test_fill_rate",
-                         "test_mean_order", "spike_lift", "order_to_demand", "spike_fill_rate"])
+                         "test_mean_order", *RESPONSE_COLUMNS])
     names = done + ["base_stock"]
     means = [summary["algos"][n]["test_normalised_mean"] for n in done] + [bs["test"]["normalised_return"]]
     stds = [summary["algos"][n]["test_normalised_std"] for n in done] + [0.0]
