@@ -49,18 +49,24 @@ from rsjax.rollout import rollout
 LEVELS = tuple(float(x) for x in np.arange(0.0, 40.01, 0.5))
 
 
-def episode_stats(env, policy_fn, key, params):
-    """One episode (``rsjax.rollout``); returns dict(ret, demand, sold, order) totals."""
-    t = rollout(env, policy_fn, key, params,
-                record=lambda state, out: {k: out.info[k] for k in ("demand", "sold", "order")})
-    return dict(ret=t["reward"].sum(), demand=t["demand"].sum(), sold=t["sold"].sum(), order=t["order"].mean())
+def window_traces(env, policy_fn, params, key=None):
+    """Per-day traces of every window of a stacked params pytree, one vmapped ``rsjax.rollout``:
+    dict of (windows, days) arrays: demand, sold, order, stock (on hand when the order is placed),
+    seen (the largest demand in the observed context) and reward."""
+    keys = jax.random.split(jax.random.PRNGKey(0) if key is None else key, params.mu.shape[0])
+    ctx = jnp.asarray(env.context_idx)
+
+    def rec(state, out):
+        return dict(seen=jnp.max(state.obs[ctx]), stock=state.obs[env.stock_idx],
+                    **{k: out.info[k] for k in ("demand", "sold", "order")})
+    return jax.vmap(lambda k, p: rollout(env, policy_fn, k, p, record=rec))(keys, params)
 
 
 def evaluate_windows(env, policy_fn, params, key=None):
-    """``episode_stats`` of every window of a stacked params pytree, one vmapped call."""
-    n = params.mu.shape[0]
-    keys = jax.random.split(jax.random.PRNGKey(0) if key is None else key, n)
-    return jax.vmap(lambda k, p: episode_stats(env, policy_fn, k, p))(keys, params)
+    """Per-window totals of ``window_traces``: dict(ret, demand, sold, order (the mean order))."""
+    t = window_traces(env, policy_fn, params, key)
+    return dict(ret=t["reward"].sum(-1), demand=t["demand"].sum(-1), sold=t["sold"].sum(-1),
+                order=t["order"].mean(-1))
 
 
 SPIKE = 3.0        # a spike: one day's demand of at least 3 average days
@@ -70,12 +76,7 @@ def order_response(env, policy_fn, spike=SPIKE):
     """How ``policy_fn``'s orders follow demand spikes on the held-out windows (module docstring):
     dict(lift, order_spike, order_other, order_to_demand, spike_fill_rate, spike_days, context_days)."""
     params, _ = env.test_params()
-    keys = jax.random.split(jax.random.PRNGKey(0), params.mu.shape[0])
-    ctx = jnp.asarray(env.context_idx)
-
-    def rec(state, out):           # the demands the order was placed on (days t-2, t-1, t) and what followed
-        return dict(seen=jnp.max(state.obs[ctx]), **{k: out.info[k] for k in ("demand", "sold", "order")})
-    t = jax.device_get(jax.jit(jax.vmap(lambda k, p: rollout(env, policy_fn, k, p, record=rec)))(keys, params))
+    t = jax.device_get(jax.jit(lambda p: window_traces(env, policy_fn, p))(params))
     d, sold, o, seen = (np.asarray(t[k], np.float64) for k in ("demand", "sold", "order", "seen"))  # (windows, days)
     hit, in_ctx = d >= spike, seen >= spike
     n_ctx = int(in_ctx.sum())

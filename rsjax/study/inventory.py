@@ -16,7 +16,7 @@ import numpy as np
 import envs_mjx
 from rsjax import io
 from rsjax.config import from_dict, make_config, to_dict
-from rsjax.rollout import rollout
+from rsjax.inventory_eval import base_stock_policy, baseline_report, evaluate_policy, order_response, window_traces
 from rsjax.study.common import curve_of, git_commit, load_actor, run_pieces, train_piece
 from rsjax.run import programs
 
@@ -25,40 +25,36 @@ INVENTORY_ALGOS = ("sac", "rs_sac", "sc_sac")
 INVENTORY_BETA = 0.01                                    # the paper's RS-SAC setting on inventory
 
 
-def _orders_along(env, policy_fn, params):
-    """Per-step (order, demand, stock) of one replayed episode."""
-    t = rollout(env, policy_fn, jax.random.PRNGKey(0), params,
-                record=lambda state, out: dict(order=out.info["order"], demand=out.info["demand"],
-                                               stock=state.obs[env.stock_idx]))
-    return t["order"], t["demand"], t["stock"]
+def _orders_along(env, policy_fn, window):
+    """[order, demand, stock] per day of one replayed window (a one-window params stack)."""
+    t = jax.device_get(jax.jit(lambda q: window_traces(env, policy_fn, q))(window))
+    return io.clean([t["order"][0], t["demand"][0], t["stock"][0]])
 
 
 def _spike_window(env):
     """The held-out window with the largest one-day demand (the paper's Fig. 6 is about spikes):
-    its replay params and (StockCode, start) label."""
+    its replay params as a one-window stack and its (StockCode, start) label."""
     params, labels = env.test_params()
     seq, starts = np.asarray(params.sequence), np.asarray(params.start)
     peak = [seq[i, s:s + env.max_steps].max() for i, s in enumerate(starts)]
     i = int(np.argmax(peak))
-    return jax.tree_util.tree_map(lambda x: x[i], params), labels[i]
+    return jax.tree_util.tree_map(lambda x: x[i:i + 1], params), labels[i]
 
 
 def inventory_piece(cfg, seed: int, piece_path: str, work_dir: str, fresh: bool = False, log=print):
     """Train one (algorithm, seed) and score its final deterministic policy on the held-out windows."""
-    from rsjax.inventory_eval import evaluate_policy
-
     res, train_s = train_piece(cfg, seed, os.path.join(work_dir, f"{cfg.algo}_seed{seed}"), fresh=fresh, log=log)
     train = programs(cfg)[0]
     env, nets, actor = train.env, train.nets, res["state"].agent.actor
     policy = lambda obs: nets.deterministic(actor, obs)         # noqa: E731
     ev = evaluate_policy(env, policy)
     first, label = _spike_window(env)
-    orders = jax.device_get(jax.jit(lambda q: _orders_along(env, policy, q))(first))
+    orders = _orders_along(env, policy, first)
     piece = {"env": cfg.env, "algo": cfg.algo, "seed": int(seed),
              "test_normalised": ev["test"][1]["normalised_return"],
              "train_normalised": ev["train"][1]["normalised_return"], "test_return": ev["test"][1]["ret"],
              "test_fill_rate": ev["test"][1]["fill_rate"], "test_mean_order": ev["test"][1]["mean_order"],
-             "test_rows": ev["test"][0], "orders": io.clean(orders), "orders_sequence": list(map(str, label)),
+             "test_rows": ev["test"][0], "orders": orders, "orders_sequence": list(map(str, label)),
              "curve": curve_of(res["metrics"]), "config": to_dict(cfg), "env_settings": env.settings,
              "train_wall_s": round(train_s, 1),
              "commit": git_commit(), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
@@ -99,9 +95,9 @@ RESPONSE_COLUMNS = {"spike_lift": "lift", "order_to_demand": "order_to_demand", 
 
 
 def _piece_response(piece, path):
-    """``order_response`` of a piece's saved final actor (held-out windows)."""
-    from rsjax.inventory_eval import order_response
-
+    """``order_response`` of a piece's saved final actor (held-out windows). Recomputed on every
+    summary (15 windows x 100 days, about a second), not stored in the piece, so that pieces trained
+    before the response was defined, or after its definition changes, need no retraining."""
     train = programs(from_dict(piece["config"]))[0]
     actor = load_actor(path, train.nets)
     return order_response(train.env, lambda obs: train.nets.deterministic(actor, obs))
@@ -110,7 +106,6 @@ def _piece_response(piece, path):
 def summarise_inventory(out: str, algos, seeds, log=print):
     """The finished pieces in ``out`` against the tuned base-stock policy (files: module docstring)."""
     from rsjax import plots
-    from rsjax.inventory_eval import base_stock_policy, baseline_report, order_response
 
     rows, orders, missing, budget = [], {}, [], ""
     for algo in algos:
@@ -129,8 +124,7 @@ def summarise_inventory(out: str, algos, seeds, log=print):
     env = envs_mjx.make("inventory")
     bs = baseline_report(env, log=log)
     first, label = _spike_window(env)
-    orders["base_stock"] = io.clean(jax.device_get(
-        jax.jit(lambda q: _orders_along(env, base_stock_policy(env, bs["level"]), q))(first)))
+    orders["base_stock"] = _orders_along(env, base_stock_policy(env, bs["level"]), first)
     bs_resp = order_response(env, base_stock_policy(env, bs["level"]))
     done = [a for a in algos if any(r["algo"] == a for r in rows)]
     summary = {"held_out_sequence": list(map(str, label)), "runs": rows, "missing": missing, "budget": budget,
