@@ -157,3 +157,19 @@ def test_a_piece_made_before_a_later_field_matches_only_its_default():
     assert differing_fields(old, to_dict(make_config(env="point_acc", algo="sac", actor_critic="previous"))) \
         == ["actor_critic"]
     assert differing_fields(old, to_dict(make_config(env="point_acc", algo="sac", gamma=0.9))) == ["gamma"]
+
+
+def test_a_piece_finished_by_another_process_meanwhile_is_not_trained(tmp_path):
+    from rsjax.config import make_config, to_dict
+    from rsjax.study.common import run_pieces
+    cfg, trained, lines = make_config(env="point_acc", algo="sac"), [], []
+    paths = [str(tmp_path / f"seed{s}.json") for s in (0, 1)]
+
+    def make(s):                                  # piece 0's training also writes piece 1, as a second lane would
+        trained.append(s)
+        for p in paths[s:]:
+            with open(p, "w") as f:
+                json.dump({"config": to_dict(cfg), "tag": 1}, f)
+    run_pieces([(f"seed {s}", paths[s], cfg, {"tag": 1}, lambda s=s: make(s)) for s in (0, 1)],
+               force=False, title="t", log=lines.append)
+    assert trained == [0] and any("finished meanwhile" in line for line in lines)
