@@ -68,7 +68,8 @@ def inventory_piece(cfg, seed: int, piece_path: str, work_dir: str, fresh: bool 
 def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=None, work_dir=None,
               force: bool = False, log=print):
     """SAC, RS-SAC (beta 0.01 unless ``overrides`` has beta), SC-SAC: every (algorithm, seed) not yet
-    in ``out``, then the summary against the tuned base-stock policy."""
+    in ``out``; the summary against the tuned base-stock policy is rewritten after each piece (about
+    25 s) and at the end."""
     work_dir = work_dir or os.path.join(out, "_runs")
     cfgs = {}
     for algo in algos:
@@ -86,8 +87,15 @@ def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=Non
         make = lambda: inventory_piece(cfgs[algo], seed, path, work_dir, fresh=force, log=log)  # noqa: E731
         return f"{algo} seed {seed}", path, cfgs[algo], {"env_settings": settings}, make
 
-    run_pieces([piece(s, a) for s in seeds for a in algos], force=force, title="inventory", log=log)
-    return summarise_inventory(out, algos, seeds, log=log)
+    reference = []                                      # the base-stock reference, tuned once per process
+
+    def summarise(log):
+        if not reference:
+            reference.append(base_stock_reference(envs_mjx.make("inventory"), log=log))
+        return summarise_inventory(out, algos, seeds, log=log, reference=reference[0])
+    run_pieces([piece(s, a) for s in seeds for a in algos], force=force, title="inventory", log=log,
+               after=lambda: summarise(lambda *_: None))
+    return summarise(log)
 
 
 RESPONSE_COLUMNS = {"spike_lift": "lift", "order_to_demand": "order_to_demand",     # column: key of
@@ -103,8 +111,19 @@ def _piece_response(piece, path):
     return order_response(train.env, lambda obs: train.nets.deterministic(actor, obs))
 
 
-def summarise_inventory(out: str, algos, seeds, log=print):
-    """The finished pieces in ``out`` against the tuned base-stock policy (files: module docstring)."""
+def base_stock_reference(env, log=print):
+    """The base-stock policy tuned on the training items (``inventory_eval.baseline_report``): its level,
+    normalised returns, order response and orders along the held-out window with the largest spike."""
+    bs = baseline_report(env, log=log)
+    policy = base_stock_policy(env, bs["level"])
+    return {"level": bs["level"], "test_normalised": bs["test"]["normalised_return"],
+            "train_normalised": bs["train"]["normalised_return"], "response": order_response(env, policy),
+            "orders": _orders_along(env, policy, _spike_window(env)[0])}
+
+
+def summarise_inventory(out: str, algos, seeds, log=print, reference=None):
+    """The finished pieces in ``out`` against the tuned base-stock policy (``reference``:
+    ``base_stock_reference``, computed here if not given; files: module docstring)."""
     from rsjax import plots
 
     rows, orders, missing, budget = [], {}, [], ""
@@ -122,14 +141,12 @@ def summarise_inventory(out: str, algos, seeds, log=print):
             orders.setdefault(algo, p["orders"])
             budget = budget or f"{p['config']['total_steps'] // 1000}k steps"
     env = envs_mjx.make("inventory")
-    bs = baseline_report(env, log=log)
-    first, label = _spike_window(env)
-    orders["base_stock"] = _orders_along(env, base_stock_policy(env, bs["level"]), first)
-    bs_resp = order_response(env, base_stock_policy(env, bs["level"]))
+    bs = reference or base_stock_reference(env, log=log)
+    bs_resp, label = bs["response"], _spike_window(env)[1]
+    orders["base_stock"] = bs["orders"]
     done = [a for a in algos if any(r["algo"] == a for r in rows)]
     summary = {"held_out_sequence": list(map(str, label)), "runs": rows, "missing": missing, "budget": budget,
-               "base_stock": {"level": bs["level"], "test_normalised": bs["test"]["normalised_return"],
-                              "train_normalised": bs["train"]["normalised_return"], "response": bs_resp},
+               "base_stock": {k: v for k, v in bs.items() if k != "orders"},
                "spike": bs_resp["spike"], "algos": {}, "orders": orders}
     for algo in done:
         mine = [r for r in rows if r["algo"] == algo]
@@ -143,7 +160,7 @@ def summarise_inventory(out: str, algos, seeds, log=print):
                  header=["algo", "seed", "test_normalised", "train_normalised", "test_return", "test_fill_rate",
                          "test_mean_order", *RESPONSE_COLUMNS])
     names = done + ["base_stock"]
-    means = [summary["algos"][n]["test_normalised_mean"] for n in done] + [bs["test"]["normalised_return"]]
+    means = [summary["algos"][n]["test_normalised_mean"] for n in done] + [bs["test_normalised"]]
     stds = [summary["algos"][n]["test_normalised_std"] for n in done] + [0.0]
     plots.errorbar_plot(None, means, stds, os.path.join(out, "normalised_returns.png"),
                         ylabel="normalised return (held-out items)", labels=names,
@@ -162,7 +179,7 @@ def summarise_inventory(out: str, algos, seeds, log=print):
             f"+- {s['test_normalised_std']:.3f}, spike lift {s['spike_lift_mean']:.2f} +- {s['spike_lift_std']:.2f}, "
             f"order/demand {s['order_to_demand_mean']:.2f} ({len(s['seeds'])} seeds)")
     log(f"[inventory] base-stock (S = {bs['level']:g}): held-out normalised return "
-        f"{bs['test']['normalised_return']:.3f}, spike lift {bs_resp['lift']:.2f}, order/demand "
+        f"{bs['test_normalised']:.3f}, spike lift {bs_resp['lift']:.2f}, order/demand "
         f"{bs_resp['order_to_demand']:.2f}; wrote {out}")
     if missing:
         log(f"[inventory] missing: {', '.join(missing)}")
