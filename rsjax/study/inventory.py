@@ -7,6 +7,7 @@ records the task's settings, ``env_settings``, and one made under other settings
 the saved actors), and writes inventory.csv/.json, normalised_returns.png, spike_lift.png and orders.png."""
 from __future__ import annotations
 
+import functools
 import os
 import time
 
@@ -87,15 +88,10 @@ def inventory(*, out: str, algos=INVENTORY_ALGOS, seeds=(0, 1, 2), overrides=Non
         make = lambda: inventory_piece(cfgs[algo], seed, path, work_dir, fresh=force, log=log)  # noqa: E731
         return f"{algo} seed {seed}", path, cfgs[algo], {"env_settings": settings}, make
 
-    reference = []                                      # the base-stock reference, tuned once per process
-
-    def summarise(log):
-        if not reference:
-            reference.append(base_stock_reference(envs_mjx.make("inventory"), log=log))
-        return summarise_inventory(out, algos, seeds, log=log, reference=reference[0])
+    reference = functools.cache(lambda: base_stock_reference(envs_mjx.make("inventory"), log=log))  # tuned once
     run_pieces([piece(s, a) for s in seeds for a in algos], force=force, title="inventory", log=log,
-               after=lambda: summarise(lambda *_: None))
-    return summarise(log)
+               after=lambda: summarise_inventory(out, algos, seeds, log=lambda *_: None, reference=reference()))
+    return summarise_inventory(out, algos, seeds, log=log, reference=reference())
 
 
 RESPONSE_COLUMNS = {"spike_lift": "lift", "order_to_demand": "order_to_demand",     # column: key of
