@@ -47,6 +47,7 @@ class TaskSpec:
     eval_sigma: Tuple[float, ...]
     context: ContextSpec
     reward_scale: float = 1.0        # the learner's reward multiplier (config.reward_scale's default)
+    obs_transform: str = "identity"  # what the networks see of an observation (config.obs_transform's default)
 
 
 # Hopper-acc, HalfCheetah-acc and point_acc (lead_car.py): the context is the lead speed v, the last entry.
@@ -71,4 +72,7 @@ INVENTORY = TaskSpec(
     context=ContextSpec(idx=(-3, -2, -1), low=(0.0,) * 3, high=(DEFAULT_CAP,) * 3, perturb=(2,)),
     # rewards / price (60): the learner sees the normalised units, in which the entropy bonus at
     # alpha ~ 1 is not dwarfed (docs/results.md, "The entropy temperature runs away")
-    reward_scale=1.0 / 60.0)
+    reward_scale=1.0 / 60.0,
+    # the stock is unbounded (random orders pile it up to ~200 average days): raw, it pins the actor's
+    # log-std at its floor (docs/results.md, "The actor's log-std saturates")
+    obs_transform="symlog")

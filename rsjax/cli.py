@@ -27,7 +27,7 @@ def field_of(flag: str) -> str:
 
 
 def _task_defaults(field: str) -> str:
-    """Per-task defaults of mu / sigma / reward_scale / the DR range, from the static task specs."""
+    """Per-task defaults of the task-defaulted fields (``TASK_FIELDS``) and the DR range, from the task specs."""
     parts = []
     for name in envs_mjx.NAMES:
         s = envs_mjx.spec(name)
@@ -51,13 +51,12 @@ def add_config_flags(p: argparse.ArgumentParser, sweepable=()):
             ranges.setdefault(md["range_flag"], []).append(name)
             continue
         flag = flag_of(name)
-        default = getattr(_D, name)
+        shown = f"per task: {_task_defaults(name)}" if name in TASK_FIELDS else getattr(_D, name)
+        hlp = md["help"].replace(" (default: the task's nominal)", "").replace(" (default: the task's)", "")
         if md.get("choices"):
-            p.add_argument(f"--{flag}", default=None, choices=md["choices"], help=f"{md['help']} (default {default})")
+            p.add_argument(f"--{flag}", default=None, choices=md["choices"], help=f"{hlp} (default {shown})")
             continue
         typ = int if name in STATIC_FIELDS else float
-        shown = f"per task: {_task_defaults(name)}" if name in TASK_FIELDS else default
-        hlp = md["help"].replace(" (default: the task's nominal)", "").replace(" (default: the task's)", "")
         if flag in sweepable:
             p.add_argument(f"--{flag}", type=typ, nargs="+", default=None,
                            help=f"{hlp}; several values sweep (default {shown})")

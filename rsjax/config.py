@@ -29,8 +29,9 @@ from flax import struct
 _NAN = float("nan")
 TARGET_DTYPES = ("float32", "bfloat16")
 ACTOR_CRITICS = ("updated", "previous")
+OBS_TRANSFORMS = ("identity", "symlog")
 DR_FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
-TASK_FIELDS = ("mu", "sigma", "reward_scale")     # default: the task spec's attribute of the same name
+TASK_FIELDS = ("mu", "sigma", "reward_scale", "obs_transform")     # default: the task spec's attribute of the same name
 
 
 def param(default, help, *, static=False, check=None, what=None, flag=None, low=None, range_flag=None,
@@ -73,6 +74,11 @@ class Config:
                               "critic step, as SB3 and CleanRL) or 'previous' (before it, as brax and the "
                               "original SAC: the two steps are then independent and XLA runs them side by "
                               "side; docs/method.md)", static=True, choices=ACTOR_CRITICS, later=True)
+    obs_transform: str = param("identity", "what the networks see of an observation: 'identity', or "
+                               "'symlog' = sign(x) log(1 + |x|) per entry, for unbounded entries such as "
+                               "the inventory's stock (the env, buffer and perturbations keep raw "
+                               "observations; docs/envs_tasks.md) (default: the task's)", static=True,
+                               choices=OBS_TRANSFORMS, later=True)
     pr_ratio: int = param(10, "pr_sac: agent updates per adversary policy update (its critic learns "
                           "at every update)", static=True, low=1)
     sc_target: bool = param(True, "sc_sac: also take the critic's next value at the worst-case input",

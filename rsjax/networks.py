@@ -102,10 +102,16 @@ class Networks:
     perturbed-target path) sets the matmul input precision; outputs are float32.
     """
 
-    def __init__(self, obs_size: int, action_size: int, hidden: Sequence[int]):
+    def __init__(self, obs_size: int, action_size: int, hidden: Sequence[int], obs_transform: str = "identity"):
         self.obs_size, self.action_size, self.hidden = obs_size, action_size, tuple(hidden)
+        self.obs_transform = obs_transform
         self.actor = Actor(self.hidden, action_size)
         self.critic = Critic(self.hidden)
+
+    def inputs(self, obs):
+        """What the networks see of ``obs`` (``config.obs_transform``): itself, or symlog(obs) =
+        sign(obs) log(1 + |obs|)."""
+        return jnp.sign(obs) * jnp.log1p(jnp.abs(obs)) if self.obs_transform == "symlog" else obs
 
     def init_pair(self, actor_module, key):
         """(parameters of ``actor_module``, twin critic parameters) for this config's sizes."""
@@ -116,16 +122,16 @@ class Networks:
         return self.init_pair(self.actor, key)
 
     def policy(self, actor_params, obs, key, dtype=None):
-        mean, log_std = actor_head(mlp_apply(actor_params, obs, dtype))
+        mean, log_std = actor_head(mlp_apply(actor_params, self.inputs(obs), dtype))
         return sample_action(mean, log_std, key)
 
     def deterministic(self, actor_params, obs):
-        mean, _ = actor_head(mlp_apply(actor_params, obs))
+        mean, _ = actor_head(mlp_apply(actor_params, self.inputs(obs)))
         return jnp.tanh(mean)
 
     def q_twin(self, critic_params, obs, action, dtype=None):
         """Both critics: shape (2, ...)."""
-        x = jnp.concatenate([obs, action], axis=-1)
+        x = jnp.concatenate([self.inputs(obs), action], axis=-1)
         return jax.vmap(lambda p: mlp_apply(p, x, dtype)[..., 0])(critic_params)
 
     def q_min(self, critic_params, obs, action, dtype=None):

@@ -80,7 +80,7 @@ def make_train(config: Config) -> Trainer:
     base = config
     variant = algos.get(base.algo)
     env = envs_mjx.make(base.env)
-    nets = Networks(env.obs_size, env.action_size, base.hidden)
+    nets = Networks(env.obs_size, env.action_size, base.hidden, base.obs_transform)
     capacity = buffer_capacity(base)
     n = base.num_envs
 

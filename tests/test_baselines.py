@@ -234,7 +234,7 @@ def test_pr_executed_action_is_the_adversarys_with_probability_p(runs):
         actions, stats = jax.vmap(lambda k: train.act(ts, k))(keys)
         used = stats["adversary_actions"][:, None]          # one env: the count is its 0/1 flag
         agent_a = jax.vmap(lambda k: train.nets.policy(ts.agent.actor, obs, jax.random.split(k)[0])[0])(keys)
-        return actions, used, agent_a, adversary.action(ts.extra.actor, obs)
+        return actions, used, agent_a, adversary.action(train.nets, ts.extra.actor, obs)
 
     actions, used, agent_a, adv_a = map(np.asarray, draw(jax.random.split(jax.random.PRNGKey(5), 4000)))
     is_adv = np.all(np.abs(actions - adv_a[None]) < 1e-6, axis=-1)
@@ -264,7 +264,7 @@ def test_pr_adversary_actor_step_moves_the_agents_q_down(runs):
 
     @jax.jit
     def step(adv, c):
-        q1 = lambda ap: jnp.mean(nets.q_twin(ts.agent.critic, obs, adversary.action(ap, obs))[0])  # noqa: E731
+        q1 = lambda ap: jnp.mean(nets.q_twin(ts.agent.critic, obs, adversary.action(nets, ap, obs))[0])  # noqa: E731
         new, m = adversary.actor_update(nets, adv, batch, c)
         sign = nets.q_twin(adv.critic, obs, act) + nets.q_twin(ts.agent.critic, obs, act)
         return q1(adv.actor), q1(new.actor), m["adversary_actor_loss"], jnp.max(jnp.abs(sign))
@@ -287,7 +287,7 @@ def test_pr_trained_adversary_finds_actions_the_agent_values_less(runs):
         q = lambda a: jnp.mean(nets.q_min(ts.agent.critic, obs, a))  # noqa: E731
         adv0 = adversary.init(nets, jax.random.PRNGKey(123))
         rnd = jax.random.uniform(jax.random.PRNGKey(2), (obs.shape[0], nets.action_size), minval=-1, maxval=1)
-        return (q(adversary.action(ts.extra.actor, obs)), q(adversary.action(adv0.actor, obs)),
+        return (q(adversary.action(nets, ts.extra.actor, obs)), q(adversary.action(nets, adv0.actor, obs)),
                 q(rnd), q(nets.deterministic(ts.agent.actor, obs)))
 
     q_adv, q_adv0, q_rnd, q_agent = map(float, qs(ts))

@@ -177,3 +177,25 @@ def test_reward_scale_scales_the_buffer_not_the_reported_returns(small_kwargs):
     assert np.any(ra != 0) and int(a.buffer.size) == 300
     np.testing.assert_array_equal(rb, 0.5 * ra)
     np.testing.assert_array_equal(np.asarray(a.ep_return), np.asarray(b.ep_return))
+
+
+def test_obs_transform_is_what_every_network_sees():
+    """``obs_transform = 'symlog'`` feeds sign(x) log(1 + |x|) to the actor, the twin critic and
+    PR-SAC's adversary, and nothing else changes; inventory defaults to it, the others do not."""
+    import jax.numpy as jnp
+    from rsjax.algos import pr_sac
+    from rsjax.networks import Networks
+    assert make_config(env="inventory").obs_transform == "symlog"
+    assert make_config(env="hopper_acc").obs_transform == make_config(env="point_acc").obs_transform == "identity"
+    plain, sym = Networks(5, 1, (16, 16)), Networks(5, 1, (16, 16), "symlog")
+    actor, critic = plain.init(jax.random.PRNGKey(0))
+    obs, act = jnp.array([[-200.0, -1.0, 0.0, 1.0, 155.0]]), jnp.array([[0.3]])
+    seen = jnp.array([[-np.log(201.0), -np.log(2.0), 0.0, np.log(2.0), np.log(156.0)]])
+    np.testing.assert_allclose(sym.inputs(obs), seen, rtol=1e-6)
+    np.testing.assert_allclose(sym.deterministic(actor, obs), plain.deterministic(actor, seen), rtol=1e-6)
+    np.testing.assert_allclose(sym.q_twin(critic, obs, act), plain.q_twin(critic, seen, act), rtol=1e-6)
+    k = jax.random.PRNGKey(1)
+    np.testing.assert_allclose(sym.policy(actor, obs, k)[1], plain.policy(actor, seen, k)[1], rtol=1e-6)
+    adv = pr_sac.init(plain, jax.random.PRNGKey(2)).actor
+    np.testing.assert_allclose(pr_sac.action(sym, adv, obs), pr_sac.action(plain, adv, seen), rtol=1e-6)
+    assert not np.allclose(sym.deterministic(actor, obs), plain.deterministic(actor, obs))

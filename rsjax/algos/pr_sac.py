@@ -56,9 +56,9 @@ def init(nets, key, cfg=None) -> AdversaryState:
                           actor_opt=ADAM.init(actor), critic_opt=ADAM.init(critic))
 
 
-def action(adv_params, obs):
-    """The adversary's deterministic action tanh(MLP(x)) in [-1, 1]^A."""
-    return jnp.tanh(mlp_apply(adv_params, obs))
+def action(nets, adv_params, obs):
+    """The adversary's deterministic action tanh(MLP(x)) in [-1, 1]^A (x as the networks see it)."""
+    return jnp.tanh(mlp_apply(adv_params, nets.inputs(obs)))
 
 
 def mix_actions(key, agent_action, adversary_action, prob):
@@ -71,21 +71,21 @@ def mix_actions(key, agent_action, adversary_action, prob):
     return jnp.where(use[..., None], adversary_action, agent_action), use.astype(jnp.float32)
 
 
-def target_action(adv: AdversaryState, obs, key):
+def target_action(nets, adv: AdversaryState, obs, key):
     """The adversary's target action with TD3 target-policy smoothing, in [-1, 1]."""
-    a = action(adv.actor_target, obs)
+    a = action(nets, adv.actor_target, obs)
     noise = jnp.clip(TD3_POLICY_NOISE * jax.random.normal(key, a.shape), -TD3_NOISE_CLIP, TD3_NOISE_CLIP)
     return jnp.clip(a + noise, -1.0, 1.0)
 
 
 def behaviour(nets, adv, obs, agent_action, key, cfg):
-    act, used = mix_actions(key, agent_action, action(adv.actor, obs), cfg.pr_prob)
+    act, used = mix_actions(key, agent_action, action(nets, adv.actor, obs), cfg.pr_prob)
     return act, {"adversary_actions": jnp.sum(used)}
 
 
 def agent_target_adversary_branch(nets, agent, adv: AdversaryState, batch, key, cfg):
     """r + gamma (1-d) Qmin'(x', a_bar'): the agent's critic target when the adversary acts next."""
-    q = nets.q_min(agent.target, batch["next_obs"], target_action(adv, batch["next_obs"], key))
+    q = nets.q_min(agent.target, batch["next_obs"], target_action(nets, adv, batch["next_obs"], key))
     return batch["reward"] + cfg.gamma * (1.0 - batch["terminated"]) * jax.lax.stop_gradient(q)
 
 
@@ -103,7 +103,7 @@ def critic_update(nets, adv: AdversaryState, agent, batch, key, cfg):
     next_obs = batch["next_obs"]
     a_agent, _ = nets.policy(agent.actor, next_obs, k_agent)
     q_agent = nets.q_min(adv.critic_target, next_obs, a_agent)
-    q_adv = nets.q_min(adv.critic_target, next_obs, target_action(adv, next_obs, k_smooth))
+    q_adv = nets.q_min(adv.critic_target, next_obs, target_action(nets, adv, next_obs, k_smooth))
     next_v = q_agent + cfg.pr_prob * (q_adv - q_agent)
     y = -batch["reward"] + cfg.gamma * (1.0 - batch["terminated"]) * jax.lax.stop_gradient(next_v)
     (c_loss, q), c_grads = jax.value_and_grad(
@@ -117,7 +117,7 @@ def critic_update(nets, adv: AdversaryState, agent, batch, key, cfg):
 def actor_update(nets, adv: AdversaryState, batch, cfg):
     """One adversary policy step: ascend Qbar_1(x, mu_bar(x)), then Polyak of its target actor."""
     def actor_loss(ap):
-        return -jnp.mean(nets.q_twin(adv.critic, batch["obs"], action(ap, batch["obs"]))[0])
+        return -jnp.mean(nets.q_twin(adv.critic, batch["obs"], action(nets, ap, batch["obs"]))[0])
 
     a_loss, a_grads = jax.value_and_grad(actor_loss)(adv.actor)
     actor, actor_opt = adam_step(adv.actor, a_grads, adv.actor_opt, cfg.actor_lr)
