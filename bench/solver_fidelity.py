@@ -92,7 +92,7 @@ def main(argv=None):
                                  minval=-1.0, maxval=1.0)
     nets = Networks(ref.obs_size, ref.action_size, (256, 256))
     init_actors = jax.vmap(lambda k: nets.init(k)[0])(jax.random.split(jax.random.PRNGKey(2), a.episodes))
-    families = {"random": (None, actions), "init_policy": (init_actors, None)}
+    families = {"random": (None, actions, nets), "init_policy": (init_actors, None, nets)}
     if a.actor:
         from rsjax import checkpoint
         from rsjax.run import load_run_config
@@ -102,15 +102,15 @@ def main(argv=None):
         ts, _ = checkpoint.restore(os.path.join(a.actor, "checkpoints"),
                                    jax.eval_shape(train.init, jax.random.PRNGKey(seed)), cfg, seed)
         families["trained"] = (jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (a.episodes,) + x.shape),
-                                                      ts.agent.actor), None)
+                                                      ts.agent.actor), None, train.nets)  # the run's own nets
 
     out = {"reference": [4, 50], "candidate": a.candidate, "episodes": a.episodes,
            "context": {"mu": 0.0, "sigma": 0.2}, "families": {}}
-    for name, (actors, acts) in families.items():
+    for name, (actors, acts, nets) in families.items():
         t0 = time.time()
         runs = {}
         for tag, env, eps in (("ref", ref, 0.0), ("cand", cand, 0.0), ("chaos", ref, 1e-6)):
-            fn = jax.jit(jax.vmap(lambda k, ac, at, env=env, eps=eps: rollout(
+            fn = jax.jit(jax.vmap(lambda k, ac, at, env=env, eps=eps, nets=nets: rollout(
                 env, k, None if ac is None else (lambda o: nets.deterministic(ac, o)), at, eps),
                 in_axes=(0, None if actors is None else 0, None if acts is None else 0)))
             runs[tag] = [np.asarray(x) for x in fn(keys, actors, acts)]

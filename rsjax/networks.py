@@ -104,14 +104,19 @@ class Networks:
 
     def __init__(self, obs_size: int, action_size: int, hidden: Sequence[int], obs_transform: str = "identity"):
         self.obs_size, self.action_size, self.hidden = obs_size, action_size, tuple(hidden)
+        if obs_transform not in ("identity", "symlog"):          # config.OBS_TRANSFORMS
+            raise ValueError(f"unknown obs_transform {obs_transform!r}: 'identity' or 'symlog'")
         self.obs_transform = obs_transform
         self.actor = Actor(self.hidden, action_size)
         self.critic = Critic(self.hidden)
 
     def inputs(self, obs):
         """What the networks see of ``obs`` (``config.obs_transform``): itself, or symlog(obs) =
-        sign(obs) log(1 + |obs|)."""
-        return jnp.sign(obs) * jnp.log1p(jnp.abs(obs)) if self.obs_transform == "symlog" else obs
+        sign(obs) log(1 + |obs|), written so that its gradient at 0 is 1 (as the function's), not
+        the 0 that ``jnp.sign`` gives: SC-SAC's attack steps along the sign of an input gradient."""
+        if self.obs_transform == "identity":
+            return obs
+        return jnp.where(obs == 0, obs, jnp.sign(obs) * jnp.log1p(jnp.abs(obs)))
 
     def init_pair(self, actor_module, key):
         """(parameters of ``actor_module``, twin critic parameters) for this config's sizes."""

@@ -199,3 +199,8 @@ def test_obs_transform_is_what_every_network_sees():
     adv = pr_sac.init(plain, jax.random.PRNGKey(2)).actor
     np.testing.assert_allclose(pr_sac.action(sym, adv, obs), pr_sac.action(plain, adv, seen), rtol=1e-6)
     assert not np.allclose(sym.deterministic(actor, obs), plain.deterministic(actor, obs))
+    # its input gradient is symlog's, 1 / (1 + |x|), also at 0 (SC-SAC's attack follows its sign)
+    g = jax.grad(lambda x: jnp.sum(sym.inputs(x)))(jnp.array([0.0, 1.0, -3.0]))
+    np.testing.assert_allclose(g, [1.0, 0.5, 0.25], rtol=1e-6)
+    with pytest.raises(ValueError, match="unknown obs_transform 'Symlog'"):
+        Networks(5, 1, (16,), "Symlog")

@@ -67,8 +67,9 @@ def run_pieces(pieces, *, force: bool, title: str, log=print, after=None):
     """Train every piece not finished yet. ``pieces``: (label, path, cfg, expect, make) with
     ``make()`` training and writing the piece; a finished one (``finished_piece``) is skipped, and
     every one is checked before any trains, and again just before it trains (so a piece that
-    another process finished meanwhile is not trained twice). Progress lines count the pieces
-    trained here, so their ETA is that of the pieces left. ``after()`` runs after each trained piece."""
+    another process finished meanwhile is not trained twice: skipped with a line). Progress lines
+    count the pieces left at the start, so their ETA is that of the pieces left. ``after()`` runs
+    after each trained piece."""
     left = []
     for label, path, cfg, expect, make in pieces:
         if finished_piece(path, cfg, expect, force):
@@ -79,9 +80,9 @@ def run_pieces(pieces, *, force: bool, title: str, log=print, after=None):
     for n, (label, path, cfg, expect, make) in enumerate(left):
         if not force and finished_piece(path, cfg, expect):
             log(f"[{title}] {label}: finished meanwhile by another process ({path}), not retrained")
-        else:
-            log(f"[{title}] piece {n + 1}/{len(left)}: {label}")
-            make()
+            continue
+        log(f"[{title}] piece {n + 1}/{len(left)}: {label}")
+        make()
         say(n + 1, len(left))
         if after is not None:
             after()
