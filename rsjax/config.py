@@ -10,8 +10,9 @@ list are generated from the declarations below.
 Defaults are the paper's values (docs/method.md) except the budget fields
 (``total_steps``, ``learning_starts``, ``buffer_size``), sized for a few
 minutes on a 2-core CPU; ``paper_config`` (or the CLI's ``--paper``) gives the
-paper's budget. The ``TASK_FIELDS`` left out (``mu``/``sigma``: the task's nominal context
-process; ``reward_scale``, ``obs_transform``) take the task's values, and the DR range the task's (``envs_mjx.spec``): ``make_config`` fills
+paper's budget. The ``TASK_FIELDS`` left out (``mu``/``sigma``: the task's
+nominal context process; ``reward_scale``, ``obs_transform``) take the task's
+values, and the DR range the task's (``envs_mjx.spec``): ``make_config`` fills
 a DR bound left out (NaN, written as null in JSON) with the task's for an
 algorithm that reads the range, and ``validate`` refuses one still NaN there.
 """
@@ -211,8 +212,8 @@ def make_config(**kwargs) -> Config:
 
     The algorithm's declared defaults apply first (the SAC-type algorithms:
     beta = 0, K = 0). The ``TASK_FIELDS`` left out take the task's values (``mu``/``sigma``: its
-    nominal context process; ``reward_scale``; ``obs_transform``); for ``dr_sac`` DR bounds left out (or NaN) become the
-    task's range (other algorithms do not read them and keep NaN).
+    nominal context process; ``reward_scale``; ``obs_transform``); for ``dr_sac`` DR bounds left
+    out (or NaN) become the task's range (other algorithms do not read them and keep NaN).
     """
     import envs_mjx
     from rsjax import algos

@@ -8,6 +8,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from rsjax.config import OBS_TRANSFORMS
+
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
@@ -104,8 +106,8 @@ class Networks:
 
     def __init__(self, obs_size: int, action_size: int, hidden: Sequence[int], obs_transform: str = "identity"):
         self.obs_size, self.action_size, self.hidden = obs_size, action_size, tuple(hidden)
-        if obs_transform not in ("identity", "symlog"):          # config.OBS_TRANSFORMS
-            raise ValueError(f"unknown obs_transform {obs_transform!r}: 'identity' or 'symlog'")
+        if obs_transform not in OBS_TRANSFORMS:
+            raise ValueError(f"unknown obs_transform {obs_transform!r}: one of {', '.join(OBS_TRANSFORMS)}")
         self.obs_transform = obs_transform
         self.actor = Actor(self.hidden, action_size)
         self.critic = Critic(self.hidden)

@@ -202,5 +202,5 @@ def test_obs_transform_is_what_every_network_sees():
     # its input gradient is symlog's, 1 / (1 + |x|), also at 0 (SC-SAC's attack follows its sign)
     g = jax.grad(lambda x: jnp.sum(sym.inputs(x)))(jnp.array([0.0, 1.0, -3.0]))
     np.testing.assert_allclose(g, [1.0, 0.5, 0.25], rtol=1e-6)
-    with pytest.raises(ValueError, match="unknown obs_transform 'Symlog'"):
+    with pytest.raises(ValueError, match="unknown obs_transform 'Symlog': one of identity, symlog"):
         Networks(5, 1, (16,), "Symlog")

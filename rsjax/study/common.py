@@ -78,7 +78,7 @@ def run_pieces(pieces, *, force: bool, title: str, log=print, after=None):
             left.append((label, path, cfg, expect, make))
     say = progress(title, log)
     for n, (label, path, cfg, expect, make) in enumerate(left):
-        if not force and finished_piece(path, cfg, expect):
+        if finished_piece(path, cfg, expect, force):
             log(f"[{title}] {label}: finished meanwhile by another process ({path}), not retrained")
             continue
         log(f"[{title}] piece {n + 1}/{len(left)}: {label}")
