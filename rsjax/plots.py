@@ -66,9 +66,21 @@ def heatmap(values, mus, sigmas, path, title="", train_context=None):
     plt.close(fig)
 
 
-def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False, labels=None):
+def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False, labels=None, points=None):
+    """Mean +- std against x, or per category (`labels`) as bars. With `points` (one list of per-seed values per
+    category) the categories are drawn as mean +- std markers with the seeds as dots on an autoscaled axis, so
+    that gaps smaller than the bars' height stay visible."""
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    if labels is not None:                       # categorical x
+    if labels is not None and points is not None:
+        ax.errorbar(range(len(mean)), mean, yerr=std, fmt="s", color="tab:blue", capsize=6, markersize=7,
+                    label="mean +- std over seeds")
+        for i, pts in enumerate(points):
+            ax.plot([i + 0.12] * len(pts), pts, "o", color="black", markersize=4, alpha=0.7,
+                    label="one seed" if i == 0 else None)
+        ax.set_xticks(range(len(mean)), [f"{n}\n{m:.3g} +- {d:.2g}" for n, m, d in zip(labels, mean, std)])
+        ax.set_xlim(-0.5, len(mean) - 0.5)
+        ax.legend(fontsize=8)
+    elif labels is not None:                     # categorical x
         bars = ax.bar(range(len(mean)), mean, yerr=std, capsize=4, color="tab:blue", alpha=0.8)
         ax.set_xticks(range(len(mean)), labels)
         ax.bar_label(bars, [f"{m:.3g} +- {d:.2g}" for m, d in zip(mean, std)], label_type="center", fontsize=8,

@@ -158,13 +158,16 @@ def summarise_inventory(out: str, algos, seeds, log=print, reference=None):
     names = done + ["base_stock"]
     means = [summary["algos"][n]["test_normalised_mean"] for n in done] + [bs["test_normalised"]]
     stds = [summary["algos"][n]["test_normalised_std"] for n in done] + [0.0]
+    seeds_of = lambda key, ref: [summary["algos"][n][f"{key}_per_seed"] for n in done] + [[ref]]  # noqa: E731
     plots.errorbar_plot(None, means, stds, os.path.join(out, "normalised_returns.png"),
                         ylabel="normalised return (held-out items)", labels=names,
+                        points=seeds_of("test_normalised", bs["test_normalised"]),
                         title=f"inventory: held-out items ({budget}; error bars: std over seeds)")
     lifts = [summary["algos"][n]["spike_lift_mean"] for n in done] + [bs_resp["lift"]]
     lift_std = [summary["algos"][n]["spike_lift_std"] for n in done] + [0.0]
     plots.errorbar_plot(None, lifts, lift_std, os.path.join(out, "spike_lift.png"),
                         ylabel="order lift on spike days (units)", labels=names,
+                        points=seeds_of("spike_lift", bs_resp["lift"]),
                         title=f"inventory, held-out items ({budget})\nmean order with a spike (>= {bs_resp['spike']:g} "
                               f"average days) in the context minus without\nerror bars: std over seeds")
     plots.orders_plot(orders, os.path.join(out, "orders.png"),
