@@ -131,21 +131,37 @@ def test_inventory_study_pieces_against_base_stock(tmp_path, capsys):
         study.main(args)
 
 
-def test_attack_curves_of_a_study_resume_and_aggregate(tmp_path, capsys):
+def test_attack_curves_of_a_study_resume_and_aggregate(tmp_path, capsys, monkeypatch):
+    import rsjax.study.attack_curves as attack_curves
     out = str(tmp_path / "study")
-    study.main(["robustness", *TINY, "--seeds", "0", "--algos", "sac", "--out", out])
-    args = ["attack", "--out", out, "--algos", "sac", "--seeds", "0", "--eps", "0", "0.5",
+    study.main(["robustness", *TINY, "--seeds", "0", "1", "--algos", "sac", "--out", out])
+    args = ["attack", "--out", out, "--algos", "sac", "--seeds", "0", "1", "--eps", "0", "0.5",
             "--search-candidates", "8", "--search-iterations", "2", "--search-seeds", "2", "--search-random", "4"]
+    calls, real = [], attack_curves.attack
+
+    def interrupted_on_the_second(*a, **k):          # a pass stopped during seed 1's attack
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+    monkeypatch.setattr(attack_curves, "attack", interrupted_on_the_second)
+    with pytest.raises(KeyboardInterrupt):
+        study.main(args)
+    first = json.load(open(os.path.join(out, "attack.json")))["rows"]   # written after seed 0, before the stop
+    assert [(r["eps"], r["seeds"]) for r in first] == [(0.0, 1), (0.5, 1)]
+    monkeypatch.setattr(attack_curves, "attack", real)
+    capsys.readouterr()
     rows = study.main(args)
-    assert [r["eps"] for r in rows] == [0.0, 0.5]
+    lines = capsys.readouterr().out
+    assert "[attack] sac seed 0" not in lines and "[attack] sac seed 1" in lines   # resumed at the piece
+    assert [(r["eps"], r["seeds"]) for r in rows] == [(0.0, 2), (0.5, 2)]
     rec = json.load(open(os.path.join(out, "sac", "seed0_attack.json")))
     c0, c1 = rec["curve"]
     assert c0["worst"] == c0["nominal"] and c1["worst"] <= c1["nominal"]
     for f in ("attack.csv", "attack.json", "attack.png"):
         assert os.path.exists(os.path.join(out, f))
-    capsys.readouterr()
-    assert study.main(args) == rows                     # resumed from the piece's attack file
-    assert "[attack] sac seed 0" not in capsys.readouterr().out
+    assert study.main(args) == rows                     # every piece resumed from its attack file
+    assert "[attack] sac seed" not in capsys.readouterr().out
 
 
 def test_a_piece_made_before_a_later_field_matches_only_its_default():

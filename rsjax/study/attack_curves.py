@@ -24,20 +24,35 @@ from rsjax.train import make_train
 EPS = (0.0, 0.1, 0.25, 0.5, 1.0)
 
 
+def _finished_curve(target, eps, search):
+    """The curve of a finished attack file made with these eps and this search, else None."""
+    if not os.path.exists(target):
+        return None
+    rec = io.read_json(target)
+    return rec["curve"] if rec["eps"] == list(eps) and rec["search"] == dataclasses.asdict(search) else None
+
+
 def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(), force=False, log=print):
+    """Attack every finished piece that lacks its attack file; the summary and figure are rewritten after each
+    new attack (from every finished one), so an interrupted pass leaves them current."""
     pieces = [(a, s) for s in seeds for a in algos if os.path.exists(os.path.join(out, a, f"seed{s}.json"))]
     if not pieces:
         raise ValueError(f"no finished pieces of {', '.join(algos)} in {out}")
+    target_of = {(a, s): os.path.join(out, a, f"seed{s}_attack.json") for a, s in pieces}
+
+    def finished():
+        curves = {}
+        for a, s in pieces:
+            c = _finished_curve(target_of[a, s], eps, search)
+            if c is not None:
+                curves.setdefault(a, []).append(c)
+        return curves
+
     say = progress("attack", log)
-    curves = {}
     for n, (algo, seed) in enumerate(pieces):
+        if not force and _finished_curve(target_of[algo, seed], eps, search) is not None:
+            continue
         path = os.path.join(out, algo, f"seed{seed}.json")
-        target = path.replace(".json", "_attack.json")
-        if os.path.exists(target) and not force:
-            rec = io.read_json(target)
-            if rec["eps"] == list(eps) and rec["search"] == dataclasses.asdict(search):
-                curves.setdefault(algo, []).append(rec["curve"])
-                continue
         piece = io.read_json(path)
         cfg = from_dict(piece["config"])
         trainer = make_train(cfg)
@@ -45,11 +60,11 @@ def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(),
         log(f"[attack] {algo} seed {seed}")
         curve = attack(trainer.env, lambda o, p=actor: trainer.nets.deterministic(p, o),
                        trainer.env.make_params(cfg.mu, cfg.sigma), eps, search, log)
-        io.write_json(target, {"algo": algo, "seed": seed, "eps": list(eps), "search": dataclasses.asdict(search),
-                               "curve": curve})
-        curves.setdefault(algo, []).append(curve)
+        io.write_json(target_of[algo, seed], {"algo": algo, "seed": seed, "eps": list(eps),
+                                              "search": dataclasses.asdict(search), "curve": curve})
+        summarise_attacks(out, finished(), search)
         say(n + 1, len(pieces))
-    return summarise_attacks(out, curves, search)
+    return summarise_attacks(out, finished(), search)
 
 
 def summarise_attacks(out, curves, search):
