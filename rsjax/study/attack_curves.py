@@ -82,6 +82,6 @@ def summarise_attacks(out, curves, search):
     io.write_json(os.path.join(out, "attack.json"), {"search": dataclasses.asdict(search), "rows": rows})
     plots.attack_curve(curves, os.path.join(out, "attack.png"),
                        title=f"worst case found within +-eps per step (CEM {search.candidates} x <= "
-                             f"{search.iterations}, {search.segments} segments, {search.seeds} episodes); "
+                             f"{search.iterations}, {search.segments} segments, {search.seeds} episodes)\n"
                              "error bars: std over seeds")
     return rows
