@@ -39,18 +39,18 @@ def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(),
     if not pieces:
         raise ValueError(f"no finished pieces of {', '.join(algos)} in {out}")
     target_of = {(a, s): os.path.join(out, a, f"seed{s}_attack.json") for a, s in pieces}
+    curve_of = {p: _finished_curve(target_of[p], eps, search) for p in pieces}   # each attack file read once
 
-    def finished():
+    def by_algo():
         curves = {}
-        for a, s in pieces:
-            c = _finished_curve(target_of[a, s], eps, search)
+        for (a, _), c in curve_of.items():
             if c is not None:
                 curves.setdefault(a, []).append(c)
         return curves
 
     say = progress("attack", log)
     for n, (algo, seed) in enumerate(pieces):
-        if not force and _finished_curve(target_of[algo, seed], eps, search) is not None:
+        if not force and curve_of[algo, seed] is not None:
             continue
         path = os.path.join(out, algo, f"seed{seed}.json")
         piece = io.read_json(path)
@@ -62,9 +62,10 @@ def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(),
                        trainer.env.make_params(cfg.mu, cfg.sigma), eps, search, log)
         io.write_json(target_of[algo, seed], {"algo": algo, "seed": seed, "eps": list(eps),
                                               "search": dataclasses.asdict(search), "curve": curve})
-        summarise_attacks(out, finished(), search)
+        curve_of[algo, seed] = curve
+        summarise_attacks(out, by_algo(), search)
         say(n + 1, len(pieces))
-    return summarise_attacks(out, finished(), search)
+    return summarise_attacks(out, by_algo(), search)
 
 
 def summarise_attacks(out, curves, search):

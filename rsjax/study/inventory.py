@@ -156,18 +156,18 @@ def summarise_inventory(out: str, algos, seeds, log=print, reference=None):
                  header=["algo", "seed", "test_normalised", "train_normalised", "test_return", "test_fill_rate",
                          "test_mean_order", *RESPONSE_COLUMNS])
     names = done + ["base_stock"]
-    means = [summary["algos"][n]["test_normalised_mean"] for n in done] + [bs["test_normalised"]]
-    stds = [summary["algos"][n]["test_normalised_std"] for n in done] + [0.0]
-    seeds_of = lambda key, ref: [summary["algos"][n][f"{key}_per_seed"] for n in done] + [[ref]]  # noqa: E731
+
+    def column(key, reference):          # mean, std and per-seed values per algorithm, then the base-stock value
+        a = summary["algos"]
+        return ([a[n][f"{key}_mean"] for n in done] + [reference], [a[n][f"{key}_std"] for n in done] + [0.0],
+                [a[n][f"{key}_per_seed"] for n in done] + [[reference]])
+    means, stds, per_seed = column("test_normalised", bs["test_normalised"])
     plots.errorbar_plot(None, means, stds, os.path.join(out, "normalised_returns.png"),
-                        ylabel="normalised return (held-out items)", labels=names,
-                        points=seeds_of("test_normalised", bs["test_normalised"]),
+                        ylabel="normalised return (held-out items)", labels=names, points=per_seed,
                         title=f"inventory: held-out items ({budget}; error bars: std over seeds)")
-    lifts = [summary["algos"][n]["spike_lift_mean"] for n in done] + [bs_resp["lift"]]
-    lift_std = [summary["algos"][n]["spike_lift_std"] for n in done] + [0.0]
-    plots.errorbar_plot(None, lifts, lift_std, os.path.join(out, "spike_lift.png"),
-                        ylabel="order lift on spike days (units)", labels=names,
-                        points=seeds_of("spike_lift", bs_resp["lift"]),
+    means, stds, per_seed = column("spike_lift", bs_resp["lift"])
+    plots.errorbar_plot(None, means, stds, os.path.join(out, "spike_lift.png"),
+                        ylabel="order lift on spike days (units)", labels=names, points=per_seed,
                         title=f"inventory, held-out items ({budget})\nmean order with a spike (>= {bs_resp['spike']:g} "
                               f"average days) in the context minus without\nerror bars: std over seeds")
     plots.orders_plot(orders, os.path.join(out, "orders.png"),
