@@ -66,18 +66,23 @@ def heatmap(values, mus, sigmas, path, title="", train_context=None):
     plt.close(fig)
 
 
+def _short(v, digits):
+    """A figure label's number: whole above 100 (no exponent), else `digits` significant digits."""
+    return f"{v:.0f}" if abs(v) >= 100 else f"{v:.{digits}g}"
+
+
 def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False, labels=None, points=None):
     """Mean +- std against x, or per category (`labels`) as bars. With `points` (one list of per-seed values per
     category) the categories are drawn as mean +- std markers with the seeds as dots on an autoscaled axis, so
     that gaps smaller than the bars' height stay visible."""
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(mean)), 3.5))
     if labels is not None and points is not None:
         ax.errorbar(range(len(mean)), mean, yerr=std, fmt="s", color="tab:blue", capsize=6, markersize=7,
                     label="mean +- std over seeds")
         for i, pts in enumerate(points):
             ax.plot([i + 0.12] * len(pts), pts, "o", color="black", markersize=4, alpha=0.7,
                     label="one seed" if i == 0 else None)
-        ax.set_xticks(range(len(mean)), [f"{n}\n{m:.3g} +- {d:.2g}" for n, m, d in zip(labels, mean, std)])
+        ax.set_xticks(range(len(mean)), [f"{n}\n{_short(m, 3)} +- {_short(d, 2)}" for n, m, d in zip(labels, mean, std)])
         ax.set_xlim(-0.5, len(mean) - 0.5)
         ax.legend(fontsize=8)
     elif labels is not None:                     # categorical x
@@ -109,9 +114,10 @@ def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir, subtitle="")
     errorbar_plot(None, [summary["algos"][a]["grid_average_mean"] for a in algos],
                   [summary["algos"][a]["grid_average_std"] for a in algos],
                   os.path.join(out_dir, "grid_average.png"), ylabel="grid-average return",
-                  title=f"grid average (error bars: std over seeds){sub}",
+                  title=f"grid average (mean +- std over seeds, dots: seeds){sub}",
                   labels=[f"{a}\n({len(summary['algos'][a]['seeds'])} seed"
-                          f"{'s' * (len(summary['algos'][a]['seeds']) != 1)})" for a in algos])
+                          f"{'s' * (len(summary['algos'][a]['seeds']) != 1)})" for a in algos],
+                  points=[summary["algos"][a]["grid_average_per_seed"] for a in algos])
     fig, axes = plt.subplots(1, len(fixed_mu), figsize=(4 * len(fixed_mu), 3.3), squeeze=False)
     for ax, mu in zip(axes[0], fixed_mu):
         i = list(mus).index(mu)
