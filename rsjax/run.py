@@ -187,7 +187,7 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
         io.write_json(os.path.join(out_dir, "config.json"),
                       {"config": to_dict(cfg), "seed": int(seed), "buffer_capacity": train.capacity})
         # committed to the device like a restored state, so both reuse one chunk program
-        ts = jax.device_put(init(jax.random.PRNGKey(seed)), jax.devices()[0])
+        ts = jax.block_until_ready(jax.device_put(init(jax.random.PRNGKey(seed)), jax.devices()[0]))  # timed below
         start, rows = 0, []
         say(f"[{cfg.env} {cfg.algo}] compiled init and ran {cfg.prefill_iters * cfg.num_envs} "
             f"random steps in {time.time() - t0:.1f}s; {cfg.num_chunks} chunks of {steps_per_chunk} steps follow")
