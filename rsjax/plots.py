@@ -82,7 +82,8 @@ def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False
         for i, pts in enumerate(points):
             ax.plot([i + 0.12] * len(pts), pts, "o", color="black", markersize=4, alpha=0.7,
                     label="one seed" if i == 0 else None)
-        ax.set_xticks(range(len(mean)), [f"{n}\n{_short(m, 3)} +- {_short(d, 2)}" for n, m, d in zip(labels, mean, std)])
+        ticks = [f"{n}\n{_short(m, 3)} +- {_short(d, 2)}" for n, m, d in zip(labels, mean, std)]
+        ax.set_xticks(range(len(mean)), ticks)
         ax.set_xlim(-0.5, len(mean) - 0.5)
         ax.legend(fontsize=8)
     elif labels is not None:                     # categorical x
