@@ -72,11 +72,12 @@ def _short(v, digits):
 
 
 def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False, labels=None, points=None):
-    """Mean +- std against x, or per category (`labels`) as bars. With `points` (one list of per-seed values per
-    category) the categories are drawn as mean +- std markers with the seeds as dots on an autoscaled axis, so
-    that gaps smaller than the bars' height stay visible."""
-    fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(mean)), 3.5))
-    if labels is not None and points is not None:
+    """Mean +- std against x, or per category (`labels`, with `points`: one list of per-seed values per category)
+    as mean +- std markers with the seeds as dots on an autoscaled axis, so that small gaps stay visible."""
+    if (labels is None) != (points is None):
+        raise ValueError("errorbar_plot: categories need both labels and per-seed points")
+    fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(mean)) if labels is not None else 6, 3.5))
+    if labels is not None:
         ax.errorbar(range(len(mean)), mean, yerr=std, fmt="s", color="tab:blue", capsize=6, markersize=7,
                     label="mean +- std over seeds")
         for i, pts in enumerate(points):
@@ -86,11 +87,6 @@ def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False
         ax.set_xticks(range(len(mean)), ticks)
         ax.set_xlim(-0.5, len(mean) - 0.5)
         ax.legend(fontsize=8)
-    elif labels is not None:                     # categorical x
-        bars = ax.bar(range(len(mean)), mean, yerr=std, capsize=4, color="tab:blue", alpha=0.8)
-        ax.set_xticks(range(len(mean)), labels)
-        ax.bar_label(bars, [f"{m:.3g} +- {d:.2g}" for m, d in zip(mean, std)], label_type="center", fontsize=8,
-                     color="white")                      # the values, readable where the bars differ little
     else:
         ax.errorbar(x, mean, yerr=std, marker="o", capsize=4)
         if logx:
