@@ -45,6 +45,10 @@ def test_robustness_study_writes_pieces_and_resumes(tmp_path, capsys):
     study.main(["robustness", *TINY, "--algos", "sac", "rs_sac", "--out", out])
     log = capsys.readouterr().out
     assert "sac seed 0: found" in log and "rs_sac seed 1: found" in log and "eval]" not in log
+    # rerunning a subset keeps every finished piece in the summary (it used to shrink to the subset)
+    again = study.main(["robustness", *TINY, "--seeds", "1", "--algos", "rs_sac", "--out", out])
+    assert list(again["algos"]) == ["sac", "rs_sac"] and len(again["done"]) == 4 and again["missing"] == []
+    assert json.load(open(os.path.join(out, "summary.json")))["algos"]["sac"]["seeds"] == [0, 1]
 
 
 def test_robustness_study_refuses_pieces_of_other_settings(tmp_path):
@@ -96,6 +100,8 @@ def test_ablation_c_pieces_resume_and_share_one_compile(tmp_path, capsys):
     study.main(args)
     log = capsys.readouterr().out
     assert "c=0.1 seed 0: found" in log and "eval]" not in log
+    subset = study.main(["ablation-c", *TINY, "--seeds", "0", "--c", "1.0", "--out", out])
+    assert sorted(subset["by_c"]) == ["0.1", "1"] and all(v["n"] == 2 for v in subset["by_c"].values())
 
 
 def test_inventory_study_pieces_against_base_stock(tmp_path, capsys):
@@ -162,6 +168,8 @@ def test_attack_curves_of_a_study_resume_and_aggregate(tmp_path, capsys, monkeyp
         assert os.path.exists(os.path.join(out, f))
     assert study.main(args) == rows                     # every piece resumed from its attack file
     assert "[attack] sac seed" not in capsys.readouterr().out
+    one = args[:args.index("--seeds")] + ["--seeds", "1"] + args[args.index("--seeds") + 3:]
+    assert study.main(one) == rows                      # a pass over one seed still summarises both
 
 
 def test_a_piece_made_before_a_later_field_matches_only_its_default():

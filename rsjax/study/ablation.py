@@ -9,14 +9,26 @@ import numpy as np
 
 from rsjax import io
 from rsjax.config import make_config
-from rsjax.study.common import run_pieces
+from rsjax.study.common import run_pieces, with_finished
 from rsjax.study.robustness import grid_settings, robustness_piece
 
 ABLATION_C = (0.01, 0.05, 0.1, 0.5, 1.0, 1.2)          # the paper's six noise clips
 
 
+def _folder(c):
+    return f"c{c:g}"
+
+
+def _c_of(folder):
+    """The c of a piece folder ``c{c:g}``, else None."""
+    try:
+        return float(folder[1:]) if folder.startswith("c") else None
+    except ValueError:
+        return None
+
+
 def _piece_path(out, c, seed):
-    return os.path.join(out, f"c{c:g}", f"seed{seed}.json")
+    return os.path.join(out, _folder(c), f"seed{seed}.json")
 
 
 def ablation_c(*, env: str, out: str, c_values=ABLATION_C, seeds=(0, 1), overrides=None,
@@ -47,9 +59,11 @@ def ablation_c(*, env: str, out: str, c_values=ABLATION_C, seeds=(0, 1), overrid
 
 
 def summarise_ablation(out: str, env: str, c_values, seeds, log=print):
-    """Grid average of every finished (c, seed) piece in ``out``: ablation_c.csv/.json/.png."""
+    """Grid average of every finished (c, seed) piece in ``out`` (those of ``c_values`` x ``seeds``,
+    ``missing`` listing the absent ones, and any other there): ablation_c.csv/.json/.png."""
     from rsjax import plots
 
+    c_values, seeds = with_finished(out, [float(c) for c in c_values], seeds, folder=_folder, parse=_c_of, order=float)
     rows, missing, first = [], [], None
     for c in c_values:
         for seed in seeds:

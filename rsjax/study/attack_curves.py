@@ -18,7 +18,8 @@ import numpy as np
 from rsjax import io
 from rsjax.attack import Search, attack
 from rsjax.config import from_dict
-from rsjax.study.common import load_actor, progress
+from rsjax.study.common import load_actor, progress, with_finished
+from rsjax.study.robustness import algo_rank
 from rsjax.train import make_train
 
 EPS = (0.0, 0.1, 0.25, 0.5, 1.0)
@@ -33,13 +34,17 @@ def _finished_curve(target, eps, search):
 
 
 def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(), force=False, log=print):
-    """Attack every finished piece that lacks its attack file; the summary and figure are rewritten after each
-    new attack (from every finished one), so an interrupted pass leaves them current."""
-    pieces = [(a, s) for s in seeds for a in algos if os.path.exists(os.path.join(out, a, f"seed{s}.json"))]
+    """Attack every finished piece of ``algos`` x ``seeds`` that lacks its attack file; the summary and
+    figure are rewritten after each new attack, from every finished attack in ``out`` (of other
+    algorithms and seeds too, with these eps and search), so an interrupted or partial pass leaves them whole."""
+    finished = lambda a, s: os.path.exists(os.path.join(out, a, f"seed{s}.json"))  # noqa: E731
+    pieces = [(a, s) for s in seeds for a in algos if finished(a, s)]
     if not pieces:
         raise ValueError(f"no finished pieces of {', '.join(algos)} in {out}")
-    target_of = {(a, s): os.path.join(out, a, f"seed{s}_attack.json") for a, s in pieces}
-    curve_of = {p: _finished_curve(target_of[p], eps, search) for p in pieces}   # each attack file read once
+    every_algo, every_seed = with_finished(out, algos, seeds, order=algo_rank)
+    known = [(a, s) for a in every_algo for s in every_seed if finished(a, s)]
+    target_of = {(a, s): os.path.join(out, a, f"seed{s}_attack.json") for a, s in known}
+    curve_of = {p: _finished_curve(target_of[p], eps, search) for p in known}   # each attack file read once
 
     def by_algo():
         curves = {}

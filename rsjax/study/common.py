@@ -3,6 +3,7 @@ finished piece, a piece's saved actor, scoring policies on a (mu, sigma) grid, t
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import time
@@ -61,6 +62,27 @@ def finished_piece(path: str, cfg, expect: dict, force: bool = False) -> bool:
         raise ValueError(f"{path} was made with other settings ({', '.join(diff)}); "
                          "pass --force to redo it or use another --out")
     return True
+
+
+def with_finished(out: str, names, seeds, folder=str, parse=str, order=None):
+    """The names and seeds a study's summary covers: those asked for and those of every finished piece
+    already in ``out`` (``out/folder(name)/seed{S}.json``), so rerunning a subset never shrinks the
+    summary to that subset. ``parse(dirname)`` is the name of a piece folder (None: not one); names are
+    sorted by ``order(name)`` (default: those asked for first, then the others found), seeds ascending."""
+    names, seeds = list(names), sorted(set(seeds))
+    have = {folder(n) for n in names}
+    for d in sorted(os.listdir(out)) if os.path.isdir(out) else ():
+        path = os.path.join(out, d)
+        found = {int(m.group(1)) for f in (os.listdir(path) if os.path.isdir(path) else ())
+                 if (m := re.fullmatch(r"seed(\d+)\.json", f))}
+        name = parse(d) if found else None
+        if name is None:
+            continue
+        if d not in have:
+            names.append(name)
+            have.add(d)
+        seeds = sorted(set(seeds) | found)
+    return (sorted(names, key=order) if order else names), seeds
 
 
 def run_pieces(pieces, *, force: bool, title: str, log=print, after=None):

@@ -18,7 +18,8 @@ import envs_mjx
 from rsjax import io
 from rsjax.config import from_dict, make_config, to_dict
 from rsjax.inventory_eval import base_stock_policy, baseline_report, evaluate_policy, order_response, window_traces
-from rsjax.study.common import curve_of, git_commit, load_actor, run_pieces, train_piece
+from rsjax.study.common import curve_of, git_commit, load_actor, run_pieces, train_piece, with_finished
+from rsjax.study.robustness import algo_rank
 from rsjax.run import programs
 
 
@@ -119,9 +120,11 @@ def base_stock_reference(env, log=print):
 
 def summarise_inventory(out: str, algos, seeds, log=print, reference=None):
     """The finished pieces in ``out`` against the tuned base-stock policy (``reference``:
-    ``base_stock_reference``, computed here if not given; files: module docstring)."""
+    ``base_stock_reference``, computed here if not given; files: module docstring). The pieces are those
+    of ``algos`` x ``seeds`` (``missing``: the absent ones) and any other finished there (``with_finished``)."""
     from rsjax import plots
 
+    algos, seeds = with_finished(out, algos, seeds, order=algo_rank)
     rows, orders, missing, budget = [], {}, [], ""
     for algo in algos:
         for seed in seeds:

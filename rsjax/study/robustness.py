@@ -12,7 +12,7 @@ import numpy as np
 
 from rsjax import io
 from rsjax.config import make_config, to_dict
-from rsjax.study.common import curve_of, git_commit, run_pieces, score_fn, train_piece
+from rsjax.study.common import curve_of, git_commit, run_pieces, score_fn, train_piece, with_finished
 from rsjax.run import programs
 
 ROBUSTNESS_ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
@@ -124,14 +124,22 @@ def _shape(scores, train_return):
             "final_train_return_std": float(np.std(final))}
 
 
+def algo_rank(algo):
+    """The order a summary lists algorithms in: ROBUSTNESS_ALGOS', then any other by name."""
+    return (ROBUSTNESS_ALGOS.index(algo) if algo in ROBUSTNESS_ALGOS else len(ROBUSTNESS_ALGOS), algo)
+
+
 def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=print):
-    """Aggregate the pieces present in ``out`` into summary.json, grid_average.csv and the figures.
+    """Aggregate the pieces present in ``out`` into summary.json, grid_average.csv and the figures:
+    those of ``algos`` x ``seeds`` (``missing`` lists the absent ones) and every other finished piece
+    there (``with_finished``), so a rerun of one piece keeps the whole study's summary.
 
     Per algorithm summary.json holds the grid average (mean, std and per seed), the mean grid,
     its sigma shape and final nominal training return (``_shape``), and ``cells_above``: for
     every other algorithm, in how many cells its mean grid is higher."""
     from rsjax import plots
 
+    algos, seeds = with_finished(out, algos, seeds, order=algo_rank)
     results, missing = {}, []
     for algo in algos:
         pieces = []
