@@ -115,7 +115,7 @@ def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir, subtitle="")
                   labels=[f"{a}\n({len(summary['algos'][a]['seeds'])} seed"
                           f"{'s' * (len(summary['algos'][a]['seeds']) != 1)})" for a in algos],
                   points=[summary["algos"][a]["grid_average_per_seed"] for a in algos])
-    fig, axes = plt.subplots(1, len(fixed_mu), figsize=(4 * len(fixed_mu), 3.3), squeeze=False)
+    fig, axes = plt.subplots(1, len(fixed_mu), figsize=(4 * len(fixed_mu) + 1.5, 3.3), squeeze=False)
     for ax, mu in zip(axes[0], fixed_mu):
         i = list(mus).index(mu)
         for a in algos:
@@ -126,7 +126,8 @@ def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir, subtitle="")
         ax.set_xlabel("sigma")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("mean return")
-    axes[0][-1].legend(title="algorithm (seeds)", fontsize="small")
+    axes[0][-1].legend(title="algorithm (seeds)", fontsize="small", loc="upper left",   # outside: no curve hidden
+                       bbox_to_anchor=(1.02, 1.0))
     fig.suptitle(f"return against sigma at fixed mu (error bars: std over seeds){sub}")
     fig.tight_layout()
     fig.savefig(os.path.join(out_dir, "return_vs_sigma.png"), dpi=110)
