@@ -125,8 +125,10 @@ def test_inventory_study_pieces_against_base_stock(tmp_path, capsys):
               "sac/seed0_actor.npz"):
         assert os.path.exists(os.path.join(out, f)), f
     capsys.readouterr()
-    study.main(args)
+    study.main([a for a in args if a != "rs_sac"])      # a rerun of a subset: found, and the summary kept whole
     assert "sac seed 0: found" in capsys.readouterr().out
+    d = json.load(open(os.path.join(out, "inventory.json")))
+    assert {r["algo"] for r in d["runs"]} == {"sac", "rs_sac"} and set(d["algos"]) == {"sac", "rs_sac"}
     # a piece recorded under other task settings (here: another dead zone) is refused, not reused
     path = os.path.join(out, "sac", "seed0.json")
     rec = json.load(open(path))

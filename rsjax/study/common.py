@@ -69,7 +69,7 @@ def with_finished(out: str, names, seeds, folder=str, parse=str, order=None):
     already in ``out`` (``out/folder(name)/seed{S}.json``), so rerunning a subset never shrinks the
     summary to that subset. ``parse(dirname)`` is the name of a piece folder (None: not one); names are
     sorted by ``order(name)`` (default: those asked for first, then the others found), seeds ascending."""
-    names, seeds = list(names), sorted(set(seeds))
+    names, seeds = list(names), set(seeds)
     have = {folder(n) for n in names}
     for d in sorted(os.listdir(out)) if os.path.isdir(out) else ():
         path = os.path.join(out, d)
@@ -81,8 +81,8 @@ def with_finished(out: str, names, seeds, folder=str, parse=str, order=None):
         if d not in have:
             names.append(name)
             have.add(d)
-        seeds = sorted(set(seeds) | found)
-    return (sorted(names, key=order) if order else names), seeds
+        seeds |= found
+    return (sorted(names, key=order) if order else names), sorted(seeds)
 
 
 def run_pieces(pieces, *, force: bool, title: str, log=print, after=None):
