@@ -12,8 +12,9 @@ x (2) and the goal's (4), the mean final distance to the goal d_g, and the
 lowest torso height seen (brax's MJX Ant collides only its feet with the
 floor, so a flipped Ant sinks below z = 0; the task ends episodes by contact
 only, as the paper's does) and the share of episodes whose torso went
-below brax's health bound z = 0.2 (``went_unhealthy``). This explains grid
-averages; it is not a figure of the paper.
+below brax's health bound z = 0.2 (``went_unhealthy``), plus each episode's
+return, length and final d_g. This explains grid averages; it is not a
+figure of the paper.
 """
 from __future__ import annotations
 
@@ -56,7 +57,9 @@ def piece_episodes(path, episodes):
             "passed_obstacle_x": float((x_max > 2.0).mean()), "reached_goal_x": float((x_max > 4.0).mean()),
             "final_d_g_mean": float(np.hypot(last[:, X] - 4.0, last[:, Y]).mean()),
             "final_x_mean": float(last[:, X].mean()), "torso_z_min": float(z_min.min()),
-            "went_unhealthy": float((z_min < 0.2).mean())}
+            "went_unhealthy": float((z_min < 0.2).mean()),
+            "episode_returns": [round(float(v), 1) for v in t["ret"][:, -1]], "episode_lengths": length.tolist(),
+            "episode_final_d_g": [round(float(v), 2) for v in np.hypot(last[:, X] - 4.0, last[:, Y])]}
 
 
 def main(argv=None):
