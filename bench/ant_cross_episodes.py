@@ -19,7 +19,6 @@ figure of the paper.
 from __future__ import annotations
 
 import argparse
-import glob
 import json
 import os
 import sys
@@ -47,19 +46,21 @@ def piece_episodes(path, episodes):
     record = lambda s, o: {"obs": s.obs, "terminated": o.terminated}       # noqa: E731
     run = jax.jit(jax.vmap(lambda k: rollout(env, lambda ob: tr.nets.deterministic(actor, ob), k, params, record)))
     t = jax.tree_util.tree_map(np.asarray, run(jax.random.split(jax.random.PRNGKey(0), episodes)))
-    length = t["alive"].sum(axis=1).astype(int)
+    alive = t["alive"] > 0                                       # the steps of the episode, its last included
+    length = alive.sum(axis=1)
     last = t["obs"][np.arange(episodes), length - 1]            # the observation the last step started from
-    x_max = np.array([t["obs"][e, :length[e], X].max() for e in range(episodes)])
-    z_min = np.array([t["obs"][e, :length[e], Z].min() for e in range(episodes)])
+    x_max = np.where(alive, t["obs"][..., X], -np.inf).max(axis=1)
+    z_min = np.where(alive, t["obs"][..., Z], np.inf).min(axis=1)
+    d_g = np.hypot(last[:, X] - 4.0, last[:, Y])
     return {"algo": piece["config"]["algo"], "seed": piece["seed"], "episodes": episodes,
             "return_mean": float(t["ret"][:, -1].mean()), "length_mean": float(length.mean()),
             "crashed": float((t["terminated"].sum(axis=1) > 0).mean()),
             "passed_obstacle_x": float((x_max > 2.0).mean()), "reached_goal_x": float((x_max > 4.0).mean()),
-            "final_d_g_mean": float(np.hypot(last[:, X] - 4.0, last[:, Y]).mean()),
+            "final_d_g_mean": float(d_g.mean()),
             "final_x_mean": float(last[:, X].mean()), "torso_z_min": float(z_min.min()),
             "went_unhealthy": float((z_min < 0.2).mean()),
             "episode_returns": [round(float(v), 1) for v in t["ret"][:, -1]], "episode_lengths": length.tolist(),
-            "episode_final_d_g": [round(float(v), 2) for v in np.hypot(last[:, X] - 4.0, last[:, Y])]}
+            "episode_final_d_g": [round(float(v), 2) for v in d_g]}
 
 
 def main(argv=None):
@@ -67,10 +68,13 @@ def main(argv=None):
     p.add_argument("out", help="a robustness study's folder of Ant-cross pieces")
     p.add_argument("--episodes", type=int, default=16)
     a = p.parse_args(argv)
+    from rsjax.study.common import with_finished
+    from rsjax.study.robustness import algo_rank
+
+    algos, seeds = with_finished(a.out, [], [], order=algo_rank)     # the study's own finding of finished pieces
+    paths = [os.path.join(a.out, algo, f"seed{s}.json") for algo in algos for s in seeds]
     rows = []
-    for path in sorted(glob.glob(os.path.join(a.out, "*", "seed*.json"))):
-        if not os.path.exists(path.replace(".json", "_actor.npz")) or "_" in os.path.basename(path)[4:]:
-            continue
+    for path in (p for p in paths if os.path.exists(p.replace(".json", "_actor.npz"))):
         r = piece_episodes(path, a.episodes)
         rows.append(r)
         print(f"{r['algo']:7s} seed {r['seed']}: return {r['return_mean']:8.1f}  length {r['length_mean']:5.1f}  "
