@@ -172,7 +172,7 @@ def orders_plot(orders, path, title=""):
 def attack_curve(curves, path, title=""):
     """curves: name -> list (one per seed) of per-eps dicts from ``rsjax.attack``; the worst case
     found (solid, mean +- std over seeds) and the return under random deltas (dashed)."""
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    fig, ax = plt.subplots(figsize=(8.5, 4))
     for n, (name, per_seed) in enumerate(curves.items()):
         eps = [r["eps"] for r in per_seed[0]]
         worst = np.array([[r["worst"] for r in c] for c in per_seed])
@@ -185,7 +185,11 @@ def attack_curve(curves, path, title=""):
     ax.set_ylabel("episode return")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    handles, labels = ax.get_legend_handles_labels()      # matplotlib lists plain lines first: group by algorithm
+    rank = {f"{name}: {kind}": 2 * n + k for n, name in enumerate(curves)
+            for k, kind in enumerate(("worst case found", "random deltas"))}
+    pairs = sorted(zip(handles, labels), key=lambda hl: rank[hl[1]])
+    ax.legend(*zip(*pairs), fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))    # outside: no curve hidden
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
