@@ -35,6 +35,16 @@ def test_robustness_study_writes_pieces_and_resumes(tmp_path, capsys):
     np.testing.assert_allclose(rs["sigma_ratio"], cols[-1] / cols[0], rtol=1e-6)
     per_seed = sc.mean(1)                                       # (seeds, sigma)
     np.testing.assert_allclose(rs["sigma_ratio_per_seed"], per_seed[:, -1] / per_seed[:, 0], rtol=1e-6)
+    np.testing.assert_allclose(rs["sigma_last_minus_first_per_seed"], per_seed[:, -1] - per_seed[:, 0], rtol=1e-5)
+    # summary.md: one row per algorithm, best grid average first, with the numbers of summary.json
+    rows = [r for r in open(os.path.join(out, "summary.md")).read().splitlines() if r.startswith("| ")][1:]
+    best, second = sorted(("rs_sac", "sac"), key=lambda a: -s["algos"][a]["grid_average_mean"])
+    assert [r.split(" | ")[0] for r in rows] == [f"| {best}", f"| {second}"]
+    rs_row = rows[[best, second].index("rs_sac")].split(" | ")
+    assert rs_row[2] == f"**{rs['grid_average_mean']:.1f} +- {rs['grid_average_std']:.1f}**" and rs_row[-3] == "-"
+    sac_row = rows[[best, second].index("sac")].split(" | ")
+    mine, ref = np.asarray(s["algos"]["sac"]["mean_grid"]), np.asarray(rs["mean_grid"])
+    assert sac_row[-3] == f"{int((mine > ref).sum())} / {int((mine < ref).sum())}"
     assert rs["cells_above"]["sac"] == int((np.asarray(rs["mean_grid"]) > np.asarray(sac["mean_grid"])).sum())
     assert rs["cells_above"]["sac"] + sac["cells_above"]["rs_sac"] <= 4
     final = [np.nanmean([np.nan if v is None else v for v in p["curve"]["episode_return"]][-10:]) for p in pieces]

@@ -23,6 +23,7 @@ was on. Pieces run seed-major (every algorithm of seed 0 first). After each
 piece the aggregates are rewritten from the pieces present:
 
     summary.json           grid averages, which pieces are done and which missing
+    summary.md             the same as one Markdown table (rsjax.study.report)
     grid_average.csv/.png  grid average per algorithm, error bars = std over seeds
     heatmap_ALGO.png       mean over seeds
     return_vs_sigma.png    for a few fixed mu, mean +- std over seeds

@@ -13,6 +13,7 @@ import numpy as np
 from rsjax import io
 from rsjax.config import make_config, to_dict
 from rsjax.study.common import curve_of, git_commit, run_pieces, score_fn, train_piece, with_finished
+from rsjax.study.report import summary_table
 from rsjax.run import programs
 
 ROBUSTNESS_ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
@@ -112,14 +113,17 @@ def _shape(scores, train_return):
     """How an algorithm's grids (seeds, mu, sigma) fall with sigma and where its nominal training
     ended: ``sigma_column_means`` (of the mean grid, mean over mu per sigma), ``sigma_ratio`` = its
     largest sigma's column mean / its smallest's, the same ratio per seed (``sigma_ratio_per_seed``,
-    its mean and std), and ``final_train_return`` (per seed: mean of the last FINAL_CHUNKS chunks)."""
+    its mean and std), the difference of those columns (``sigma_last_minus_first``, and per seed:
+    the ratio says nothing where the returns are negative), and ``final_train_return`` (per seed: mean of the last FINAL_CHUNKS chunks)."""
     per_seed_cols = np.asarray(scores).mean(axis=1)                              # (seeds, sigma)
     cols = per_seed_cols.mean(axis=0)
     ratios = per_seed_cols[:, -1] / per_seed_cols[:, 0]
+    drops = per_seed_cols[:, -1] - per_seed_cols[:, 0]
     final = [float(np.nanmean(np.asarray(r, float)[-FINAL_CHUNKS:])) for r in train_return]
     return {"sigma_column_means": cols.tolist(), "sigma_ratio": float(cols[-1] / cols[0]),
             "sigma_ratio_per_seed": ratios.tolist(), "sigma_ratio_seed_mean": float(ratios.mean()),
             "sigma_ratio_seed_std": float(ratios.std()),
+            "sigma_last_minus_first": float(cols[-1] - cols[0]), "sigma_last_minus_first_per_seed": drops.tolist(),
             "final_train_return_per_seed": final, "final_train_return_mean": float(np.mean(final)),
             "final_train_return_std": float(np.std(final))}
 
@@ -156,6 +160,7 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
                              "train_return": [[np.nan if v is None else v for v in p["curve"]["episode_return"]]
                                               for p in pieces],
                              "train_wall_s": [p["train_wall_s"] for p in pieces],
+                             "eval_wall_s": [p.get("eval_wall_s") for p in pieces],
                              "piece": pieces[0]}
     if not results:
         return {"env": env, "algos": {}, "missing": missing}
@@ -174,7 +179,8 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
         summary["algos"][algo] = {"seeds": d["seeds"], "grid_average_mean": float(avg.mean()),
                                   "grid_average_std": float(avg.std()),
                                   "grid_average_per_seed": avg.tolist(), "mean_grid": sc.mean(0).tolist(),
-                                  "train_wall_s": d["train_wall_s"], **_shape(sc, d["train_return"])}
+                                  "train_wall_s": d["train_wall_s"], "eval_wall_s": d["eval_wall_s"],
+                                  **_shape(sc, d["train_return"])}
         plots.heatmap(sc.mean(0), mus, sigmas, os.path.join(out, f"heatmap_{algo}.png"),
                       title=f"{env} {algo}: mean return over {len(d['seeds'])} seed{'s' * (len(d['seeds']) != 1)}"
                             f"\n({budget})",
@@ -187,6 +193,8 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
                    " ".join(f"{v:.2f}" for v in s["grid_average_per_seed"])] for algo, s in summary["algos"].items()],
                  header=["algo", "grid_average_mean", "grid_average_std", "seeds", "per_seed"])
     io.write_json(os.path.join(out, "summary.json"), summary)
+    with open(os.path.join(out, "summary.md"), "w") as f:
+        f.write(summary_table(summary))
     if fixed_mu is None:
         fixed_mu = sorted({mus[0], min(mus, key=lambda m: abs(m - cfg["mu"])), mus[-1]})
     fixed_mu = [m for m in fixed_mu if m in mus] or mus[:1]
