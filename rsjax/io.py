@@ -43,6 +43,10 @@ def write_json(path: str, obj, indent=1) -> None:
     _atomic(path, lambda f: f.write(text + "\n"))
 
 
+def write_text(path: str, text: str) -> None:
+    _atomic(path, lambda f: f.write(text))
+
+
 def dumps_line(obj) -> str:
     """One strict-JSON line (for .jsonl files)."""
     return json.dumps(clean(obj), allow_nan=False)

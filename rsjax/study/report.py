@@ -10,8 +10,6 @@ above / below RS-SAC's, and each piece's training and evaluation seconds.
 """
 from __future__ import annotations
 
-import numpy as np
-
 REFERENCE = "rs_sac"      # the algorithm the cell counts compare with
 
 
@@ -42,9 +40,8 @@ def summary_table(summary) -> str:
         if ref is not None:
             if name == REFERENCE:
                 row.append("-")
-            else:
-                mine, theirs = np.asarray(a["mean_grid"]), np.asarray(ref["mean_grid"])
-                row.append(f"{int((mine > theirs).sum())} / {int((mine < theirs).sum())}")
-        row += [_seq(a["train_wall_s"], 0), _seq(a.get("eval_wall_s", [None] * len(a["seeds"])), 0)]
+            else:                             # the summary's own counts: a above ref, ref above a
+                row.append(f"{a['cells_above'][REFERENCE]} / {ref['cells_above'][name]}")
+        row += [_seq(a["train_wall_s"], 0), _seq(a["eval_wall_s"], 0)]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"

@@ -114,7 +114,8 @@ def _shape(scores, train_return):
     ended: ``sigma_column_means`` (of the mean grid, mean over mu per sigma), ``sigma_ratio`` = its
     largest sigma's column mean / its smallest's, the same ratio per seed (``sigma_ratio_per_seed``,
     its mean and std), the difference of those columns (``sigma_last_minus_first``, and per seed:
-    the ratio says nothing where the returns are negative), and ``final_train_return`` (per seed: mean of the last FINAL_CHUNKS chunks)."""
+    the ratio says nothing where the returns are negative), and ``final_train_return`` (per seed:
+    mean of the last FINAL_CHUNKS chunks)."""
     per_seed_cols = np.asarray(scores).mean(axis=1)                              # (seeds, sigma)
     cols = per_seed_cols.mean(axis=0)
     ratios = per_seed_cols[:, -1] / per_seed_cols[:, 0]
@@ -193,8 +194,7 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
                    " ".join(f"{v:.2f}" for v in s["grid_average_per_seed"])] for algo, s in summary["algos"].items()],
                  header=["algo", "grid_average_mean", "grid_average_std", "seeds", "per_seed"])
     io.write_json(os.path.join(out, "summary.json"), summary)
-    with open(os.path.join(out, "summary.md"), "w") as f:
-        f.write(summary_table(summary))
+    io.write_text(os.path.join(out, "summary.md"), summary_table(summary))
     if fixed_mu is None:
         fixed_mu = sorted({mus[0], min(mus, key=lambda m: abs(m - cfg["mu"])), mus[-1]})
     fixed_mu = [m for m in fixed_mu if m in mus] or mus[:1]
