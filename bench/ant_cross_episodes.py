@@ -1,6 +1,6 @@
 """Where the trained Ant-cross actors go: per piece, episodes at the training context.
 
-    python bench/ant_cross_episodes.py docs/results/ant_cross [--episodes 16]
+    python bench/ant_cross_episodes.py docs/results/ant_cross [--episodes 16] [--keep]
         -> docs/results/ant_cross/episodes.json
 
 For every finished piece (``ALGO/seedS.json`` with its ``seedS_actor.npz``) it
@@ -14,7 +14,10 @@ floor, so a flipped Ant sinks below z = 0; the task ends episodes by contact
 only, as the paper's does) and the share of episodes whose torso went
 below brax's health bound z = 0.2 (``went_unhealthy``), plus each episode's
 return, length and final d_g. This explains grid averages; it is not a
-figure of the paper.
+figure of the paper. With ``--keep`` the rows already in ``episodes.json`` for
+the same (algorithm, seed, episodes) are kept instead of rolled out again (the
+rollouts are deterministic: a full rerun reproduced its earlier rows exactly);
+rerun without it after retraining a piece.
 """
 from __future__ import annotations
 
@@ -67,7 +70,13 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("out", help="a robustness study's folder of Ant-cross pieces")
     p.add_argument("--episodes", type=int, default=16)
+    p.add_argument("--keep", action="store_true", help="keep the rows already in episodes.json")
     a = p.parse_args(argv)
+    out_file = os.path.join(a.out, "episodes.json")
+    kept = {}
+    if a.keep and os.path.exists(out_file):
+        with open(out_file) as f:
+            kept = {(r["algo"], r["seed"], r["episodes"]): r for r in json.load(f)["rows"]}
     from rsjax.study.common import with_finished
     from rsjax.study.robustness import algo_rank
 
@@ -75,15 +84,16 @@ def main(argv=None):
     paths = [os.path.join(a.out, algo, f"seed{s}.json") for algo in algos for s in seeds]
     rows = []
     for path in (p for p in paths if os.path.exists(p.replace(".json", "_actor.npz"))):
-        r = piece_episodes(path, a.episodes)
+        algo, seed = os.path.basename(os.path.dirname(path)), int(os.path.basename(path)[4:-5])
+        r = kept.get((algo, seed, a.episodes)) or piece_episodes(path, a.episodes)
         rows.append(r)
         print(f"{r['algo']:7s} seed {r['seed']}: return {r['return_mean']:8.1f}  length {r['length_mean']:5.1f}  "
               f"crashed {r['crashed']:.2f}  passed x=2 {r['passed_obstacle_x']:.2f}  reached x=4 "
               f"{r['reached_goal_x']:.2f}  final d_g {r['final_d_g_mean']:.2f}  final x {r['final_x_mean']:+.2f}  "
               f"min torso z {r['torso_z_min']:+.2f}  z < 0.2 {r['went_unhealthy']:.2f}", flush=True)
-    with open(os.path.join(a.out, "episodes.json"), "w") as f:
-        json.dump({"command": "python bench/ant_cross_episodes.py " + " ".join(argv or sys.argv[1:]),
-                   "rows": rows}, f, indent=1)
+    from rsjax import io
+    io.write_json(out_file, {"command": "python bench/ant_cross_episodes.py " + " ".join(argv or sys.argv[1:]),
+                             "rows": rows})
 
 
 if __name__ == "__main__":
