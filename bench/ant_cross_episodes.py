@@ -22,7 +22,6 @@ rerun without it after retraining a piece.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
@@ -72,26 +71,25 @@ def main(argv=None):
     p.add_argument("--episodes", type=int, default=16)
     p.add_argument("--keep", action="store_true", help="keep the rows already in episodes.json")
     a = p.parse_args(argv)
-    out_file = os.path.join(a.out, "episodes.json")
-    kept = {}
-    if a.keep and os.path.exists(out_file):
-        with open(out_file) as f:
-            kept = {(r["algo"], r["seed"], r["episodes"]): r for r in json.load(f)["rows"]}
+    from rsjax import io
     from rsjax.study.common import with_finished
     from rsjax.study.robustness import algo_rank
 
     algos, seeds = with_finished(a.out, [], [], order=algo_rank)     # the study's own finding of finished pieces
-    paths = [os.path.join(a.out, algo, f"seed{s}.json") for algo in algos for s in seeds]
+    out_file = os.path.join(a.out, "episodes.json")
+    kept = ({(r["algo"], r["seed"], r["episodes"]): r for r in io.read_json(out_file)["rows"]}
+            if a.keep and os.path.exists(out_file) else {})
+    pieces = [(algo, s, os.path.join(a.out, algo, f"seed{s}.json")) for algo in algos for s in seeds]
     rows = []
-    for path in (p for p in paths if os.path.exists(p.replace(".json", "_actor.npz"))):
-        algo, seed = os.path.basename(os.path.dirname(path)), int(os.path.basename(path)[4:-5])
+    for algo, seed, path in pieces:
+        if not os.path.exists(path.replace(".json", "_actor.npz")):
+            continue
         r = kept.get((algo, seed, a.episodes)) or piece_episodes(path, a.episodes)
         rows.append(r)
         print(f"{r['algo']:7s} seed {r['seed']}: return {r['return_mean']:8.1f}  length {r['length_mean']:5.1f}  "
               f"crashed {r['crashed']:.2f}  passed x=2 {r['passed_obstacle_x']:.2f}  reached x=4 "
               f"{r['reached_goal_x']:.2f}  final d_g {r['final_d_g_mean']:.2f}  final x {r['final_x_mean']:+.2f}  "
               f"min torso z {r['torso_z_min']:+.2f}  z < 0.2 {r['went_unhealthy']:.2f}", flush=True)
-    from rsjax import io
     io.write_json(out_file, {"command": "python bench/ant_cross_episodes.py " + " ".join(argv or sys.argv[1:]),
                              "rows": rows})
 
