@@ -71,9 +71,11 @@ def _short(v, digits):
     return f"{v:.0f}" if abs(v) >= 100 else f"{v:.{digits}g}"
 
 
-def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False, labels=None, points=None):
+def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False, labels=None, points=None,
+                  refs=None):
     """Mean +- std against x, or per category (`labels`, with `points`: one list of per-seed values per category)
-    as mean +- std markers with the seeds as dots on an autoscaled axis, so that small gaps stay visible."""
+    as mean +- std markers with the seeds as dots on an autoscaled axis, so that small gaps stay visible.
+    `refs`: (label, mean, std) reference levels drawn across the plot as a dashed line in a shaded +- std band."""
     if (labels is None) != (points is None):
         raise ValueError("errorbar_plot: categories need both labels and per-seed points")
     fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(mean)) if labels is not None else 6, 3.5))
@@ -86,11 +88,16 @@ def errorbar_plot(x, mean, std, path, xlabel="", ylabel="", title="", logx=False
         ticks = [f"{n}\n{_short(m, 3)} +- {_short(d, 2)}" for n, m, d in zip(labels, mean, std)]
         ax.set_xticks(range(len(mean)), ticks)
         ax.set_xlim(-0.5, len(mean) - 0.5)
-        ax.legend(fontsize=8)
     else:
-        ax.errorbar(x, mean, yerr=std, marker="o", capsize=4)
+        ax.errorbar(x, mean, yerr=std, marker="o", capsize=4, label="mean +- std over seeds" if refs else None)
         if logx:
             ax.set_xscale("log")
+    for i, (name, m, s) in enumerate(refs or ()):
+        color = f"C{i + 1}"
+        ax.axhline(m, ls="--", color=color, label=f"{name}: {_short(m, 3)} +- {_short(s, 2)}")
+        ax.axhspan(m - s, m + s, color=color, alpha=0.12)
+    if labels is not None or refs:
+        ax.legend(fontsize=8)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)

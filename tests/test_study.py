@@ -112,6 +112,24 @@ def test_ablation_c_pieces_resume_and_share_one_compile(tmp_path, capsys):
     assert "c=0.1 seed 0: found" in log and "eval]" not in log
     subset = study.main(["ablation-c", *TINY, "--seeds", "0", "--c", "1.0", "--out", out])
     assert sorted(subset["by_c"]) == ["0.1", "1"] and all(v["n"] == 2 for v in subset["by_c"].values())
+    # a reference: a robustness study folder made of the c = 1 pieces (pieces are robustness pieces)
+    import shutil
+    from rsjax.study.robustness import summarise_robustness
+    ref = str(tmp_path / "ref")
+    shutil.copytree(os.path.join(out, "c1"), os.path.join(ref, "rs_sac"))
+    summarise_robustness(ref, "point_acc", ["rs_sac"], [0, 1], log=lambda *_: None)
+    with_ref = study.main([*args, "--reference", ref])
+    r = with_ref["reference"]["algos"]["rs_sac"]
+    assert r["n"] == 2 and r["mean"] == pytest.approx(d["by_c"]["1"]["mean"])
+    assert r["std"] == pytest.approx(d["by_c"]["1"]["std"])
+    assert json.load(open(os.path.join(out, "ablation_c.json")))["reference"]["path"] == ref
+    # a reference at another budget is refused before any training
+    fresh = str(tmp_path / "abl2")
+    with pytest.raises(SystemExit, match="total_steps is 1500, the ablation's 1000"):
+        study.main(["ablation-c", *TINY, "--steps", "1000", "--c", "0.1", "--out", fresh, "--reference", ref])
+    assert not os.path.exists(os.path.join(fresh, "c0.1"))
+    with pytest.raises(SystemExit, match="no summary.json"):
+        study.main([*args, "--reference", str(tmp_path)])
 
 
 def test_inventory_study_pieces_against_base_stock(tmp_path, capsys):

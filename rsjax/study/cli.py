@@ -44,6 +44,10 @@ def main(argv=None):
             q.add_argument("--fixed-mu", type=float, nargs="+", default=None,
                            help="mu values of the return-vs-sigma figure (default: the grid's lowest, the "
                                 "training mu and the grid's highest)")
+        if name == "ablation-c":
+            q.add_argument("--reference", default=None,
+                           help="a robustness study folder of the same task, steps and grid (e.g. SAC at the same "
+                                "budget) whose grid averages are drawn beside the c values, as in the paper's Fig 11")
     from rsjax.attack import add_search_flags, search_of
     from rsjax.study.attack_curves import EPS
     q = sub.add_parser("attack", help="worst-case context curve of every finished robustness piece (docs/attack.md)")
@@ -73,7 +77,7 @@ def main(argv=None):
         grid = dict(eval_policies=a.eval_policies, episodes=a.episodes, grid_mu=a.grid_mu, grid_sigma=a.grid_sigma)
         if a.study == "robustness":
             return robustness(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, **grid, **common)
-        return ablation_c(env=a.env, c_values=a.c or ABLATION_C, **grid, **common)
+        return ablation_c(env=a.env, c_values=a.c or ABLATION_C, reference=a.reference, **grid, **common)
     except Interrupted as e:
         print(f"{e}; finished pieces are kept: run the same command again (without --force) to continue", file=sys.stderr)
         sys.exit(128 + e.signum)
