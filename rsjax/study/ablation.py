@@ -120,7 +120,7 @@ def summarise_ablation(out: str, env: str, c_values, seeds, reference=None, log=
         if reference is not None:
             algos = reference_algos(reference, _settings(env, cfg["total_steps"], first))
             summary["reference"] = {"path": reference, "algos": algos}
-            refs = [(f"{a} ({r['n']} seeds)", r["mean"], r["std"]) for a, r in algos.items()]
+            refs = [(f"{a} ({r['n']} seed{'s' * (r['n'] != 1)})", r["mean"], r["std"]) for a, r in algos.items()]
         io.write_csv(os.path.join(out, "ablation_c.csv"), rows)
         plots.errorbar_plot(list(by_c), [np.mean(v) for v in by_c.values()], [np.std(v) for v in by_c.values()],
                             os.path.join(out, "ablation_c.png"), xlabel="noise clip c",
