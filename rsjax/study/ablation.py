@@ -41,12 +41,9 @@ def reference_algos(path: str, settings: dict) -> dict:
     if not os.path.exists(summary_path):
         raise ValueError(f"reference {path}: no summary.json (it must be a robustness study folder)")
     s = io.read_json(summary_path)
-    for key, ours in settings.items():
-        theirs = s.get(key)
-        same = (theirs == ours if isinstance(ours, (str, int)) else
-                theirs is not None and len(theirs) == len(ours) and np.allclose(theirs, ours))
-        if not same:
-            raise ValueError(f"reference {path}: its {key} is {theirs}, the ablation's {ours}")
+    for key, ours in settings.items():          # exact, as finished_piece compares a piece's recorded settings
+        if s.get(key) != ours:
+            raise ValueError(f"reference {path}: its {key} is {s.get(key)}, the ablation's {ours}")
     algos = {a: {"mean": v["grid_average_mean"], "std": v["grid_average_std"], "n": len(v["seeds"])}
              for a, v in s["algos"].items()}
     if not algos:
