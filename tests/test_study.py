@@ -200,6 +200,17 @@ def test_attack_curves_of_a_study_resume_and_aggregate(tmp_path, capsys, monkeyp
     assert "[attack] sac seed" not in capsys.readouterr().out
     one = args[:args.index("--seeds")] + ["--seeds", "1"] + args[args.index("--seeds") + 3:]
     assert study.main(one) == rows                      # a pass over one seed still summarises both
+    # a piece another process finishes while this one attacks is in this one's summary too
+    seed1 = os.path.join(out, "sac", "seed1_attack.json")
+    rec1 = open(seed1).read()
+    os.remove(seed1)
+    only0 = args[:args.index("--seeds")] + ["--seeds", "0"] + args[args.index("--seeds") + 3:] + ["--force"]
+
+    def beside_another(*a, **k):
+        open(seed1, "w").write(rec1)
+        return real(*a, **k)
+    monkeypatch.setattr(attack_curves, "attack", beside_another)
+    assert [(r["eps"], r["seeds"]) for r in study.main(only0)] == [(0.0, 2), (0.5, 2)]
 
 
 def test_a_piece_made_before_a_later_field_matches_only_its_default():

@@ -46,9 +46,10 @@ def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(),
     target_of = {(a, s): os.path.join(out, a, f"seed{s}_attack.json") for a, s in known}
     curve_of = {p: _finished_curve(target_of[p], eps, search) for p in known}   # each attack file read once
 
-    def by_algo():
+    def by_algo():                   # re-read the missing ones: another process may have finished them meanwhile
         curves = {}
-        for (a, _), c in curve_of.items():
+        for p, c in curve_of.items():
+            a, c = p[0], c if c is not None else _finished_curve(target_of[p], eps, search)
             if c is not None:
                 curves.setdefault(a, []).append(c)
         return curves
