@@ -36,7 +36,8 @@ def _finished_curve(target, eps, search):
 def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(), force=False, log=print):
     """Attack every finished piece of ``algos`` x ``seeds`` that lacks its attack file; the summary and
     figure are rewritten after each new attack, from every finished attack in ``out`` (of other
-    algorithms and seeds too, with these eps and search), so an interrupted or partial pass leaves them whole."""
+    algorithms and seeds too, with these eps and search), so an interrupted or partial pass leaves them whole; an attack file another process writes meanwhile is
+    read at the next summary, and then not attacked again here."""
     finished = lambda a, s: os.path.exists(os.path.join(out, a, f"seed{s}.json"))  # noqa: E731
     pieces = [(a, s) for s in seeds for a in algos if finished(a, s)]
     if not pieces:
@@ -44,14 +45,15 @@ def attack_pieces(*, out: str, algos, seeds, eps=EPS, search: Search = Search(),
     every_algo, every_seed = with_finished(out, algos, seeds, order=algo_rank)
     known = [(a, s) for a in every_algo for s in every_seed if finished(a, s)]
     target_of = {(a, s): os.path.join(out, a, f"seed{s}_attack.json") for a, s in known}
-    curve_of = {p: _finished_curve(target_of[p], eps, search) for p in known}   # each attack file read once
+    curve_of = {p: _finished_curve(target_of[p], eps, search) for p in known}   # each attack file read once found
 
-    def by_algo():                   # re-read the missing ones: another process may have finished them meanwhile
+    def by_algo():
         curves = {}
-        for p, c in curve_of.items():
-            a, c = p[0], c if c is not None else _finished_curve(target_of[p], eps, search)
-            if c is not None:
-                curves.setdefault(a, []).append(c)
+        for p in curve_of:
+            if curve_of[p] is None:      # another process may have finished it meanwhile
+                curve_of[p] = _finished_curve(target_of[p], eps, search)
+            if curve_of[p] is not None:
+                curves.setdefault(p[0], []).append(curve_of[p])
         return curves
 
     say = progress("attack", log)
