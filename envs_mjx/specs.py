@@ -48,19 +48,32 @@ class TaskSpec:
     context: ContextSpec
     reward_scale: float = 1.0        # the learner's reward multiplier (config.reward_scale's default)
     obs_transform: str = "identity"  # what the networks see of an observation (config.obs_transform's default)
+    figure_mu: Tuple[float, ...] = ()  # the paper's mu of its return-vs-sigma figures (Figs 8/9), if any
+
+
+def figure_mu(spec: TaskSpec) -> list:
+    """The rows of ``spec``'s grid nearest to the paper's return-vs-sigma mu (``figure_mu``), in order
+    and without repeats; [] for a task the paper draws no such figure of."""
+    rows = []
+    for m in spec.figure_mu:
+        near = min(spec.eval_mu, key=lambda g: abs(g - m))
+        if near not in rows:
+            rows.append(near)
+    return rows
 
 
 # Hopper-acc, HalfCheetah-acc and point_acc (lead_car.py): the context is the lead speed v, the last entry.
 LEAD_CAR = TaskSpec(
     mu=0.0, sigma=0.2, dr_low=(-0.2, 0.2), dr_high=(0.0, 0.6),
     eval_mu=(-0.4, -0.3, -0.2, -0.1, 0.0, 0.1), eval_sigma=(0.1, 0.5, 1.0, 1.5, 2.0),
-    context=ContextSpec(idx=(-1,), low=(0.0,), high=(float("inf"),)))
+    context=ContextSpec(idx=(-1,), low=(0.0,), high=(float("inf"),)), figure_mu=(-0.2, -0.1, 0.0))
 
 # Ant-cross: the context is the obstacle's y, the last entry, clipped to [-0.4, 0.4].
 ANT_CROSS = TaskSpec(
     mu=0.0, sigma=0.3, dr_low=(-0.2, 0.3), dr_high=(0.2, 0.6),
     eval_mu=(-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3), eval_sigma=(0.2, 0.3, 0.4, 0.5, 0.6, 0.7),
-    context=ContextSpec(idx=(-1,), low=(-0.4,), high=(0.4,)))
+    # the paper's -0.12 and 0.12 are not on this grid: the nearest rows -0.1 and 0.1 stand for them
+    context=ContextSpec(idx=(-1,), low=(-0.4,), high=(0.4,)), figure_mu=(-0.12, 0.0, 0.12))
 
 # Inventory: the context is the demands of days t-2, t-1, t, the last 3 entries, in [0, cap] (cap: inf by
 # default; the RS target perturbs the newest only: perturb=(2,)). mu = sigma = 0 is the

@@ -200,3 +200,27 @@ def attack_curve(curves, path, title=""):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def budget_figure(summary, path, title=""):
+    """Robustness against budget (``rsjax.study.budget``): the grid average and the largest-sigma
+    column mean against env steps, a line per algorithm (mean over seeds), each seed a dot."""
+    panels = (("grid_average", "grid-average return"),
+              ("last_sigma", f"mean return at sigma = {summary.get('last_sigma', '?'):g}"))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for (key, ylabel), ax in zip(panels, axes):
+        for n, (algo, ms) in enumerate(summary["algos"].items()):
+            color = f"C{n}"
+            steps = np.asarray([m["env_steps"] for m in ms]) / 1e3
+            ax.plot(steps, [m[f"{key}_mean"] for m in ms], marker="o", color=color,
+                    label=f"{algo} ({max(len(m['seeds']) for m in ms)} seeds)")
+            for s, m in zip(steps, ms):
+                ax.scatter([s] * len(m["seeds"]), m[f"{key}_per_seed"], s=12, color=color, alpha=0.45)
+        ax.set_xlabel("env steps (thousands)")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize="small")
+    fig.suptitle(f"{title}\nlines: mean over seeds; dots: seeds" if title else "lines: mean over seeds; dots: seeds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -6,6 +6,7 @@ import sys
 
 from rsjax.run import Interrupted, TrainingDiverged
 from rsjax.study.ablation import ABLATION_C, ablation_c
+from rsjax.study.budget import MILESTONES, budget
 from rsjax.study.inventory import inventory
 from rsjax.study.robustness import ROBUSTNESS_ALGOS, robustness
 
@@ -17,7 +18,8 @@ def main(argv=None):
     sub = p.add_subparsers(dest="study", required=True)
     for name, hlp in (("robustness", "train algorithms, evaluate on the (mu, sigma) grid, plot"),
                       ("ablation-c", "RS-SAC noise-clip ablation, one resumable piece per (c, seed)"),
-                      ("inventory", "SAC, RS-SAC, SC-SAC and base-stock on the held-out demand items")):
+                      ("inventory", "SAC, RS-SAC, SC-SAC and base-stock on the held-out demand items"),
+                      ("budget", "long runs whose grid is evaluated at milestones (robustness against budget)")):
         q = sub.add_parser(name, help=hlp)
         add_config_flags(q, sweepable=("c",) if name == "ablation-c" else ())
         q.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
@@ -29,21 +31,24 @@ def main(argv=None):
             q.add_argument("--algos", nargs="+", default=["sac", "rs_sac", "sc_sac"],
                            help="algorithms (default sac rs_sac sc_sac; rs_sac uses beta 0.01 unless --beta)")
             continue
-        q.add_argument("--eval-policies", type=int, default=4 if name == "robustness" else 3,
-                       help="policies of the last N chunks to evaluate per seed (default "
-                            f"{4 if name == 'robustness' else 3}; the paper: 10)")
-        q.add_argument("--episodes", type=int, default=8 if name == "robustness" else 4,
-                       help="episodes per grid point and policy (default "
-                            f"{8 if name == 'robustness' else 4}; the paper: 8)")
+        n_pol, n_ep = (3, 4) if name == "ablation-c" else (4, 8)
+        q.add_argument("--eval-policies", type=int, default=n_pol,
+                       help=f"policies of the last N chunks to evaluate per seed (default {n_pol}; the paper: 10)")
+        q.add_argument("--episodes", type=int, default=n_ep,
+                       help=f"episodes per grid point and policy (default {n_ep}; the paper: 8)")
         q.add_argument("--grid-mu", type=float, nargs="+", default=None, help="grid mu values (default: the task's)")
         q.add_argument("--grid-sigma", type=float, nargs="+", default=None,
                        help="grid sigma values (default: the task's)")
-        if name == "robustness":
-            q.add_argument("--algos", nargs="+", default=list(ROBUSTNESS_ALGOS),
-                           help=f"algorithms (default {' '.join(ROBUSTNESS_ALGOS)}: the paper's five)")
+        if name in ("robustness", "budget"):
+            default = list(ROBUSTNESS_ALGOS) if name == "robustness" else ["sac", "rs_sac"]
+            q.add_argument("--algos", nargs="+", default=default, help=f"algorithms (default {' '.join(default)})")
             q.add_argument("--fixed-mu", type=float, nargs="+", default=None,
-                           help="mu values of the return-vs-sigma figure (default: the grid's lowest, the "
-                                "training mu and the grid's highest)")
+                           help="mu values of the return-vs-sigma figure (default: the grid rows nearest the "
+                                "paper's Figs 8/9 mu, else the grid's lowest, the training mu and its highest)")
+        if name == "budget":
+            q.add_argument("--milestones", type=int, nargs="+", default=list(MILESTONES),
+                           help=f"env steps at which the grid is evaluated (default {' '.join(map(str, MILESTONES))})")
+            q.add_argument("--checkpoint-every", type=int, default=10, help="chunks between checkpoints (default 10)")
         if name == "ablation-c":
             q.add_argument("--reference", default=None,
                            help="a robustness study folder of the same task, steps and grid (e.g. SAC at the same "
@@ -77,6 +82,9 @@ def main(argv=None):
         grid = dict(eval_policies=a.eval_policies, episodes=a.episodes, grid_mu=a.grid_mu, grid_sigma=a.grid_sigma)
         if a.study == "robustness":
             return robustness(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, **grid, **common)
+        if a.study == "budget":
+            return budget(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, milestones=a.milestones,
+                          checkpoint_every=a.checkpoint_every, **grid, **common)
         return ablation_c(env=a.env, c_values=a.c or ABLATION_C, reference=a.reference, **grid, **common)
     except Interrupted as e:
         print(f"{e}; finished pieces are kept: run the same command again (without --force) to continue", file=sys.stderr)

@@ -26,7 +26,8 @@ def progress(prefix, log):
     return say
 
 
-def train_piece(cfg, seed: int, run_dir: str, *, on_chunk=None, fresh: bool = False, log=print):
+def train_piece(cfg, seed: int, run_dir: str, *, on_chunk=None, fresh: bool = False, checkpoint_every: int = 5,
+                log=print):
     """``rsjax.run`` of one piece in ``run_dir``, resumed from its checkpoint if it has one
     (``fresh``: the folder is removed first). Returns (run result, training seconds over every
     process that worked on it)."""
@@ -41,7 +42,7 @@ def train_piece(cfg, seed: int, run_dir: str, *, on_chunk=None, fresh: bool = Fa
     done_before = sum(r.get("chunk_s", 0.0) for r in read_metrics(os.path.join(run_dir, "metrics.jsonl"), last,
                                                                  log=lambda *_: None)) if resume else 0.0
     t0 = time.time()
-    res = run(cfg, run_dir, seed, resume=resume, on_chunk=on_chunk, log=log)
+    res = run(cfg, run_dir, seed, resume=resume, on_chunk=on_chunk, checkpoint_every=checkpoint_every, log=log)
     return res, done_before + (time.time() - t0)
 
 

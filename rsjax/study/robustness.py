@@ -19,6 +19,47 @@ from rsjax.run import programs
 ROBUSTNESS_ALGOS = ("sac", "rs_sac", "dr_sac", "pr_sac", "sc_sac")
 
 
+def save_policy(snap_dir: str, chunk: int, ts):
+    """The actor after ``chunk`` as ``snap_dir/chunk{C:05d}.npz`` (one policy a grid evaluates)."""
+    os.makedirs(snap_dir, exist_ok=True)
+    leaves = jax.tree_util.tree_leaves(jax.device_get(ts.agent.actor))
+    np.savez(os.path.join(snap_dir, f"chunk{chunk:05d}.npz"), *leaves)
+
+
+def grid_piece(cfg, seed: int, piece_path: str, snap_dir: str, chunks, rows, *, episodes: int, mus, sigmas,
+               eval_seed: int, train_s: float, label: str = "", extra=None, log=print):
+    """Evaluate the policies saved after ``chunks`` (``save_policy``) on the (mu, sigma) grid and
+    write the piece ``piece_path`` (+ ``_actor.npz``: the last of them) with the training curve of
+    ``rows`` (the metrics rows up to the last chunk); ``extra``: more fields for the piece."""
+    missing = [c for c in chunks if not os.path.exists(os.path.join(snap_dir, f"chunk{c:05d}.npz"))]
+    if missing:
+        raise ValueError(f"{snap_dir} lacks the policy snapshots of chunks {missing} (kept with other "
+                         "--eval-policies?); pass --force to retrain the piece")
+    train = programs(cfg)[0]
+    treedef = jax.tree_util.tree_structure(train.nets.init(jax.random.PRNGKey(0))[0])
+    snaps = []
+    for c in chunks:
+        with np.load(os.path.join(snap_dir, f"chunk{c:05d}.npz")) as z:
+            snaps.append(jax.tree_util.tree_unflatten(treedef, [z[f"arr_{j}"] for j in range(len(z.files))]))
+    stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *snaps)
+    t1 = time.time()
+    per = score_fn(train.env, train.nets, mus, sigmas, episodes, eval_seed)(stacked)
+    eval_s = time.time() - t1
+    log(f"[{cfg.env} {cfg.algo} seed {seed}{label} eval] {len(chunks)} policies x {len(mus)}x{len(sigmas)} grid x "
+        f"{episodes} episodes in {eval_s:.0f}s: grid average {per.mean():.1f}")
+    piece = {"env": cfg.env, "algo": cfg.algo, "seed": int(seed), "mu": list(mus), "sigma": list(sigmas),
+             "scores": per.mean(axis=(0, 3)).tolist(), "per_policy": per.mean(axis=3).tolist(),
+             "episode_std": per.std(axis=3).mean(axis=0).tolist(),
+             "kept_policies": len(chunks), "kept_chunks": list(chunks),
+             "episodes": int(episodes), "eval_seed": int(eval_seed), "curve": curve_of(rows),
+             "config": to_dict(cfg), "train_wall_s": round(train_s, 1), "eval_wall_s": round(eval_s, 1),
+             **(extra or {}), "commit": git_commit(), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
+    os.makedirs(os.path.dirname(piece_path), exist_ok=True)
+    np.savez_compressed(piece_path.replace(".json", "_actor.npz"), *jax.tree_util.tree_leaves(snaps[-1]))
+    io.write_json(piece_path, piece, indent=None)
+    return piece
+
+
 def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_policies: int, episodes: int,
                      mus, sigmas, eval_seed: int = 1234, fresh: bool = False, run_name=None, log=print):
     """Train one (algorithm, seed) in ``work_dir/run_name`` (default ``ALGO_seedS``), evaluate its
@@ -30,41 +71,12 @@ def robustness_piece(cfg, seed: int, piece_path: str, work_dir: str, *, eval_pol
 
     def on_chunk(i, ts):
         if i >= first_kept:
-            os.makedirs(snap_dir, exist_ok=True)
-            leaves = jax.tree_util.tree_leaves(jax.device_get(ts.agent.actor))
-            np.savez(os.path.join(snap_dir, f"chunk{i + 1:05d}.npz"), *leaves)
+            save_policy(snap_dir, i + 1, ts)
 
     res, train_s = train_piece(cfg, seed, run_dir, on_chunk=on_chunk, fresh=fresh, log=log)
-    missing = [c for c in range(first_kept + 1, cfg.num_chunks + 1)
-               if not os.path.exists(os.path.join(snap_dir, f"chunk{c:05d}.npz"))]
-    if missing:
-        raise ValueError(f"{run_dir} lacks the policy snapshots of chunks {missing} (kept with other "
-                         "--eval-policies?); pass --force to retrain the piece")
-    train = programs(cfg)[0]
-    treedef = jax.tree_util.tree_structure(res["state"].agent.actor)
-    snaps = []
-    for c in range(first_kept + 1, cfg.num_chunks + 1):
-        with np.load(os.path.join(snap_dir, f"chunk{c:05d}.npz")) as z:
-            snaps.append(jax.tree_util.tree_unflatten(treedef, [z[f"arr_{j}"] for j in range(len(z.files))]))
-    stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *snaps)
-    t1 = time.time()
-    per = score_fn(train.env, train.nets, mus, sigmas, episodes, eval_seed)(stacked)
-    eval_s = time.time() - t1
-    log(f"[{cfg.env} {cfg.algo} seed {seed} eval] {keep} policies x {len(mus)}x{len(sigmas)} grid x "
-        f"{episodes} episodes in {eval_s:.0f}s: grid average {per.mean():.1f}")
-    curve = curve_of(res["metrics"])
-    piece = {"env": cfg.env, "algo": cfg.algo, "seed": int(seed), "mu": list(mus), "sigma": list(sigmas),
-             "scores": per.mean(axis=(0, 3)).tolist(), "per_policy": per.mean(axis=3).tolist(),
-             "episode_std": per.std(axis=3).mean(axis=0).tolist(),
-             "kept_policies": keep, "kept_chunks": list(range(first_kept + 1, cfg.num_chunks + 1)),
-             "episodes": int(episodes), "eval_seed": int(eval_seed), "curve": curve,
-             "config": to_dict(cfg), "train_wall_s": round(train_s, 1), "eval_wall_s": round(eval_s, 1),
-             "commit": git_commit(), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
-    final = jax.tree_util.tree_leaves(jax.device_get(res["state"].agent.actor))
-    os.makedirs(os.path.dirname(piece_path), exist_ok=True)
-    np.savez_compressed(piece_path.replace(".json", "_actor.npz"), *final)
-    io.write_json(piece_path, piece, indent=None)
-    return piece
+    return grid_piece(cfg, seed, piece_path, snap_dir, list(range(first_kept + 1, cfg.num_chunks + 1)),
+                      res["metrics"], episodes=episodes, mus=mus, sigmas=sigmas, eval_seed=eval_seed,
+                      train_s=train_s, log=log)
 
 
 def grid_settings(mus, sigmas, episodes, eval_policies, cfg) -> dict:
@@ -168,10 +180,11 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
     first = next(iter(results.values()))["piece"]
     mus, sigmas = first["mu"], first["sigma"]
     cfg = first["config"]
-    budget = (f"{cfg['total_steps'] // 1000}k steps, {first['kept_policies']} policies x "
+    steps = first.get("env_steps", cfg["total_steps"])      # a milestone piece (rsjax.study.budget): its own
+    budget = (f"{steps // 1000}k steps, {first['kept_policies']} policies x "
               f"{first['episodes']} episodes per cell")
     summary = {"env": env, "mu": mus, "sigma": sigmas, "budget": budget,
-               "total_steps": cfg["total_steps"], "kept_policies": first["kept_policies"],
+               "total_steps": steps, "kept_policies": first["kept_policies"],
                "episodes": first["episodes"], "done": [f"{a} seed {s}" for a in results for s in results[a]["seeds"]],
                "missing": missing, "algos": {}}
     for algo, d in results.items():
@@ -195,8 +208,11 @@ def summarise_robustness(out: str, env: str, algos, seeds, fixed_mu=None, log=pr
                  header=["algo", "grid_average_mean", "grid_average_std", "seeds", "per_seed"])
     io.write_json(os.path.join(out, "summary.json"), summary)
     io.write_text(os.path.join(out, "summary.md"), summary_table(summary))
-    if fixed_mu is None:
-        fixed_mu = sorted({mus[0], min(mus, key=lambda m: abs(m - cfg["mu"])), mus[-1]})
+    if fixed_mu is None:     # the paper's Figs 8/9 rows where the task has them, else low / training / high
+        import envs_mjx
+        from envs_mjx.specs import figure_mu
+        paper = [m for m in figure_mu(envs_mjx.spec(env)) if m in mus] if env in envs_mjx.NAMES else []
+        fixed_mu = paper or sorted({mus[0], min(mus, key=lambda m: abs(m - cfg["mu"])), mus[-1]})
     fixed_mu = [m for m in fixed_mu if m in mus] or mus[:1]
     plots.study_figures(results, summary, mus, sigmas, fixed_mu, out, subtitle=f"{env}, {budget}")
     for algo, s in summary["algos"].items():

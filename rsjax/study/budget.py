@@ -1,0 +1,198 @@
+"""Robustness against budget: one long run per (algorithm, seed), its (mu, sigma) grid evaluated at
+milestones along the way (docs/results.md, "The paper's budget").
+
+Each run trains to its ``total_steps`` (``--paper``: 1M) in ``WORK/ALGO_seedS`` (``rsjax.run``:
+resumable bit for bit). When it passes a milestone of M env steps, the policies of the last
+``eval_policies`` chunks up to M are scored on the grid exactly as a robustness piece is, and
+written as one at once, so a lost run keeps its earlier milestones::
+
+    OUT/m{M/1000}k/ALGO/seed{S}.json (+ _actor.npz)
+
+Each ``OUT/m{M/1000}k`` is therefore a robustness study folder (its summary and figures are
+rewritten after every piece; ``python -m rsjax.study attack --out OUT/m1000k`` attacks it). A
+milestone whose piece already exists is not evaluated again: the run's policy there is compared
+with the piece's actor, bit for bit, and the result appended to the piece's ``reproduced`` list
+(training is deterministic, so a restarted run of the same seed must reproduce it). After every
+piece ``OUT/budget.json``/``budget.csv``/``budget.png`` are rewritten: per algorithm, the grid
+average and the mean of the largest-sigma column against env steps (mean over seeds, each seed a dot).
+"""
+from __future__ import annotations
+
+import os
+import re
+
+import numpy as np
+
+from rsjax import io
+from rsjax.study.common import finished_piece, git_commit, run_pieces, train_piece
+from rsjax.study.robustness import algo_rank, grid_piece, grid_settings, save_policy, summarise_robustness
+
+MILESTONES = (100_000, 250_000, 500_000, 750_000, 1_000_000)
+
+
+def milestone_dir(out: str, steps: int) -> str:
+    return os.path.join(out, f"m{steps // 1000}k")
+
+
+def milestone_chunk(cfg, steps: int) -> int:
+    """The chunk after which a run of ``cfg`` has taken exactly ``steps`` env steps."""
+    per = cfg.chunk_iters * cfg.num_envs
+    learn = steps - cfg.prefill_iters * cfg.num_envs
+    if learn < per or learn % per or learn // per > cfg.num_chunks:
+        raise ValueError(f"milestone {steps} is not the end of a chunk of this run (chunks of {per} env steps "
+                         f"after {cfg.prefill_iters * cfg.num_envs} random ones, {cfg.total_steps} in all)")
+    return learn // per
+
+
+def _same_actor(a_path: str, b_path: str):
+    """(bit-equal, max |difference|) of two saved actors."""
+    with np.load(a_path) as a, np.load(b_path) as b:
+        if sorted(a.files) != sorted(b.files) or any(a[k].shape != b[k].shape for k in a.files):
+            return False, float("inf")
+        diff = max(float(np.max(np.abs(a[k].astype(np.float64) - b[k]))) for k in a.files)
+        return all(np.array_equal(a[k], b[k]) for k in a.files), diff
+
+
+def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_policies: int, episodes: int,
+                 mus, sigmas, algos, seeds, fixed_mu=None, eval_seed: int = 1234, fresh: bool = False,
+                 checkpoint_every: int = 10, log=print):
+    """Train one (algorithm, seed) to its end, writing a grid piece at every milestone (module doc)."""
+    from rsjax import checkpoint
+    from rsjax.run import read_metrics
+
+    run_dir = os.path.join(work_dir, f"{cfg.algo}_seed{seed}")
+    snap_dir = os.path.join(run_dir, "policies")
+    at = {milestone_chunk(cfg, m): m for m in milestones}
+    windows = {c: list(range(max(1, c - eval_policies + 1), c + 1)) for c in at}
+    kept = set().union(*windows.values())
+    path_of = lambda c: os.path.join(milestone_dir(out, at[c]), cfg.algo, f"seed{seed}.json")  # noqa: E731
+    expect = lambda c: dict(grid_settings(mus, sigmas, episodes, eval_policies, cfg),  # noqa: E731
+                            kept_policies=len(windows[c]), env_steps=at[c])
+
+    def milestone(c):
+        path, label = path_of(c), f" at {at[c] // 1000}k"
+        if finished_piece(path, cfg, expect(c)):
+            same, diff = _same_actor(os.path.join(snap_dir, f"chunk{c:05d}.npz"), path.replace(".json", "_actor.npz"))
+            rec = io.read_json(path)
+            rec.setdefault("reproduced", []).append({"bit_equal": same, "max_abs_diff": diff,
+                                                     "commit": git_commit()})
+            io.write_json(path, rec, indent=None)
+            log(f"[{cfg.env} {cfg.algo} seed {seed}{label}] the run's policy "
+                + ("reproduces the committed piece bit for bit" if same else
+                   f"DIFFERS from the committed piece (max |diff| {diff:.3g}): training was not deterministic")
+                + f" ({path}; not evaluated again)")
+            return
+        rows = read_metrics(os.path.join(run_dir, "metrics.jsonl"), c, log=lambda *_: None)
+        grid_piece(cfg, seed, path, snap_dir, windows[c], rows, episodes=episodes, mus=mus, sigmas=sigmas,
+                   eval_seed=eval_seed, train_s=sum(r.get("chunk_s", 0.0) for r in rows), label=label,
+                   extra={"env_steps": at[c]}, log=log)
+        summarise_robustness(milestone_dir(out, at[c]), cfg.env, algos, seeds, fixed_mu, log=lambda *_: None)
+        summarise_budget(out, cfg.env, log=lambda *_: None)
+
+    if fresh and os.path.isdir(run_dir):
+        import shutil
+        shutil.rmtree(run_dir)
+    done = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) or 0
+    for c in sorted(at):            # passed in an earlier process whose piece was not written (killed meanwhile)
+        if c <= done and not os.path.exists(path_of(c)):
+            milestone(c)
+
+    def on_chunk(i, ts):
+        if i + 1 in kept:
+            save_policy(snap_dir, i + 1, ts)
+        if i + 1 in at:
+            milestone(i + 1)
+
+    train_piece(cfg, seed, run_dir, on_chunk=on_chunk, checkpoint_every=checkpoint_every, log=log)
+
+
+def budget(*, env: str, out: str, algos=("sac", "rs_sac"), seeds=(0, 1, 2), overrides=None,
+           milestones=MILESTONES, eval_policies: int = 4, episodes: int = 8, grid_mu=None, grid_sigma=None,
+           fixed_mu=None, work_dir=None, checkpoint_every: int = 10, force: bool = False, log=print):
+    """Every (algorithm, seed) whose last milestone piece is missing, trained with milestones
+    (``budget_piece``); ``overrides``: config fields shared by all (``beta``/``K``: RS-SAC only).
+    Returns ``summarise_budget``'s summary."""
+    import envs_mjx
+    from rsjax.config import make_config
+
+    task = envs_mjx.spec(env)
+    mus = [float(m) for m in (grid_mu or task.eval_mu)]
+    sigmas = [float(s) for s in (grid_sigma or task.eval_sigma)]
+    if eval_policies < 1 or episodes < 1:
+        raise ValueError("--eval-policies and --episodes must be >= 1")
+    milestones = sorted({int(m) for m in milestones})
+    work_dir = work_dir or os.path.join(out, "_runs")
+    cfgs = {}
+    for algo in algos:
+        kw = dict(overrides or {}, env=env, algo=algo)
+        if algo != "rs_sac":
+            kw.pop("beta", None)
+            kw.pop("K", None)
+        cfgs[algo] = cfg = make_config(**kw)
+        for m in milestones:
+            milestone_chunk(cfg, m)          # every milestone checked before anything trains
+
+    def piece(seed, algo):
+        cfg = cfgs[algo]
+        last = milestones[-1]
+        c = milestone_chunk(cfg, last)
+        path = os.path.join(milestone_dir(out, last), algo, f"seed{seed}.json")
+        expect = dict(grid_settings(mus, sigmas, episodes, eval_policies, cfg),
+                      kept_policies=min(eval_policies, c), env_steps=last)
+        make = lambda: budget_piece(cfg, seed, out, work_dir, milestones=milestones,  # noqa: E731
+                                    eval_policies=eval_policies, episodes=episodes, mus=mus, sigmas=sigmas,
+                                    algos=algos, seeds=seeds, fixed_mu=fixed_mu, fresh=force,
+                                    checkpoint_every=checkpoint_every, log=log)
+        return f"{algo} seed {seed}", path, cfg, expect, make
+
+    run_pieces([piece(s, a) for s in seeds for a in algos], force=force, title=f"{env} budget", log=log)
+    return summarise_budget(out, env, log=log)
+
+
+def summarise_budget(out: str, env: str, log=print) -> dict:
+    """From every milestone piece in ``out``: per algorithm and milestone, the grid average and the
+    largest-sigma column mean (mean and std over seeds, and per seed), and the nominal training
+    return of the last 10 chunks; ``budget.json``, ``budget.csv``, ``budget.png``."""
+    from rsjax import plots
+    from rsjax.study.robustness import FINAL_CHUNKS
+
+    rows, per = [], {}
+    for d in sorted(os.listdir(out)) if os.path.isdir(out) else ():
+        if not re.fullmatch(r"m\d+k", d):
+            continue
+        for algo in sorted(os.listdir(os.path.join(out, d))):
+            folder = os.path.join(out, d, algo)
+            for f in sorted(os.listdir(folder)) if os.path.isdir(folder) else ():
+                if not re.fullmatch(r"seed\d+\.json", f):
+                    continue
+                p = io.read_json(os.path.join(folder, f))
+                sc = np.asarray(p["scores"])
+                ret = [np.nan if v is None else v for v in p["curve"]["episode_return"]][-FINAL_CHUNKS:]
+                per.setdefault(algo, {}).setdefault(p["env_steps"], []).append(
+                    {"seed": p["seed"], "grid_average": float(sc.mean()), "last_sigma": float(sc[:, -1].mean()),
+                     "final_train_return": float(np.nanmean(ret)), "sigma": p["sigma"][-1]})
+    summary = {"env": env, "algos": {}}
+    for algo in sorted(per, key=algo_rank):
+        summary["algos"][algo] = []
+        for steps in sorted(per[algo]):
+            ps = sorted(per[algo][steps], key=lambda r: r["seed"])
+            row = {"env_steps": steps, "seeds": [r["seed"] for r in ps]}
+            for k in ("grid_average", "last_sigma", "final_train_return"):
+                v = np.asarray([r[k] for r in ps])
+                row.update({f"{k}_mean": float(v.mean()), f"{k}_std": float(v.std()), f"{k}_per_seed": v.tolist()})
+            summary["algos"][algo].append(row)
+            rows.append([algo, steps, len(ps), *(f"{row[f'{k}_mean']:.2f}" for k in
+                                                  ("grid_average", "last_sigma", "final_train_return"))])
+    if not rows:
+        return summary
+    sigma = next(iter(next(iter(per.values())).values()))[0]["sigma"]
+    summary["last_sigma"] = sigma
+    io.write_json(os.path.join(out, "budget.json"), summary)
+    io.write_csv(os.path.join(out, "budget.csv"), rows,
+                 header=["algo", "env_steps", "seeds", "grid_average_mean", f"sigma{sigma:g}_column_mean",
+                         "final_train_return_mean"])
+    plots.budget_figure(summary, os.path.join(out, "budget.png"), title=f"{env}: robustness against budget")
+    for algo, ms in summary["algos"].items():
+        log(f"[budget] {algo}: " + ", ".join(f"{m['env_steps'] // 1000}k {m['grid_average_mean']:.1f} "
+                                              f"({len(m['seeds'])})" for m in ms))
+    return summary

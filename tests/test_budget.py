@@ -1,0 +1,75 @@
+"""The budget study (rsjax.study.budget) end to end on point_acc: milestone pieces, their equality with
+the robustness piece of a run that stops there, a killed run's missing piece, a lost run reproduced."""
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from rsjax import study
+from rsjax.study.budget import budget, milestone_chunk
+
+pytestmark = pytest.mark.slow
+
+# buffer_size 1000 <= every run's steps: the runs of 1000 and 3000 steps allocate the same buffer, so the
+# first 1000 steps of the long run are those of the short one
+KW = dict(learning_starts=500, chunk_steps=250, hidden=(16, 16), batch_size=32, K=4, buffer_size=1000)
+GRID = dict(eval_policies=2, episodes=2, grid_mu=[-0.2, 0.0], grid_sigma=[0.2, 1.0])
+
+
+def _piece(out, steps, algo, seed=0):
+    return json.load(open(os.path.join(out, f"m{steps // 1000}k", algo, f"seed{seed}.json")))
+
+
+def test_budget_milestones_equal_short_runs_and_survive_a_lost_run(tmp_path, capsys):
+    out = str(tmp_path / "budget")
+    s = budget(env="point_acc", out=out, algos=("sac", "rs_sac"), seeds=(0,), milestones=(1000, 2000, 3000),
+               overrides=dict(KW, total_steps=3000), **GRID)
+    for f in ("budget.json", "budget.csv", "budget.png", "m1k/summary.json", "m3k/grid_average.png",
+              "m2k/rs_sac/seed0_actor.npz"):
+        assert os.path.exists(os.path.join(out, f)), f
+    first = _piece(out, 1000, "rs_sac")
+    assert first["env_steps"] == 1000 and first["kept_chunks"] == [1, 2] and len(first["curve"]["env_steps"]) == 2
+    assert first["config"]["total_steps"] == 3000
+    # the summary's rows are the pieces' numbers
+    rows = s["algos"]["rs_sac"]
+    assert [r["env_steps"] for r in rows] == [1000, 2000, 3000]
+    for r in rows:
+        p = _piece(out, r["env_steps"], "rs_sac")
+        assert r["grid_average_mean"] == pytest.approx(np.mean(p["scores"]))
+        assert r["last_sigma_mean"] == pytest.approx(np.mean(np.asarray(p["scores"])[:, -1]))
+    assert json.load(open(os.path.join(out, "m1k", "summary.json")))["budget"].startswith("1k steps")
+
+    # the 1k milestone of the 3k run is the robustness piece of a run of 1k steps
+    ref = study.robustness(env="point_acc", out=str(tmp_path / "ref"), algos=("rs_sac",), seeds=(0,),
+                           overrides=dict(KW, total_steps=1000), **GRID)
+    assert ref["algos"]["rs_sac"]["mean_grid"] == first["scores"]
+
+    # killed after passing 1k but before its piece was written: the next call writes it from the snapshots
+    shutil.rmtree(os.path.join(out, "m1k", "sac"))
+    shutil.rmtree(os.path.join(out, "m3k", "sac"))
+    capsys.readouterr()
+    budget(env="point_acc", out=out, algos=("sac", "rs_sac"), seeds=(0,), milestones=(1000, 2000, 3000),
+           overrides=dict(KW, total_steps=3000), **GRID)
+    assert "rs_sac seed 0: found" in capsys.readouterr().out
+    assert os.path.exists(os.path.join(out, "m1k", "sac", "seed0.json"))
+    scores3k = _piece(out, 3000, "sac")["scores"]
+
+    # a lost run folder: the restarted run reproduces the committed milestones and says so
+    shutil.rmtree(os.path.join(out, "_runs", "sac_seed0"))
+    os.remove(os.path.join(out, "m3k", "sac", "seed0.json"))
+    budget(env="point_acc", out=out, algos=("sac",), seeds=(0,), milestones=(1000, 2000, 3000),
+           overrides=dict(KW, total_steps=3000), **GRID)
+    assert "reproduces the committed piece bit for bit" in capsys.readouterr().out
+    assert _piece(out, 1000, "sac")["reproduced"][-1]["bit_equal"] is True
+    assert _piece(out, 3000, "sac")["scores"] == scores3k
+
+
+def test_budget_refuses_a_milestone_that_is_not_a_chunk_end():
+    from rsjax.config import make_config
+    cfg = make_config(env="point_acc", algo="sac", total_steps=3000, learning_starts=500, chunk_steps=250)
+    assert milestone_chunk(cfg, 1000) == 2 and milestone_chunk(cfg, 3000) == 10
+    for bad in (1100, 500, 3250):
+        with pytest.raises(ValueError, match=f"milestone {bad} is not the end of a chunk"):
+            milestone_chunk(cfg, bad)
