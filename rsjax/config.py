@@ -27,10 +27,11 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from rsjax.networks import OBS_TRANSFORMS
+
 _NAN = float("nan")
-TARGET_DTYPES = ("float32", "bfloat16")
+TARGET_DTYPES = ("auto", "float32", "bfloat16")
 ACTOR_CRITICS = ("updated", "previous")
-OBS_TRANSFORMS = ("identity", "symlog")
 DR_FIELDS = ("dr_mu_low", "dr_mu_high", "dr_sigma_low", "dr_sigma_high")
 TASK_FIELDS = ("mu", "sigma", "reward_scale", "obs_transform")     # default: the task spec's attribute of the same name
 
@@ -69,8 +70,11 @@ class Config:
                              static=True, low=1)
     buffer_size: int = param(1_000_000, "replay capacity (allocated: at most the run's env steps)",
                              static=True, low=1)
-    target_dtype: str = param("bfloat16", "matmul input precision of the K perturbed target evaluations "
-                              "(float32 accumulation)", static=True, choices=TARGET_DTYPES)
+    target_dtype: str = param("auto", "matmul input precision of the K perturbed target evaluations "
+                              "(float32 accumulation); 'auto': bfloat16 on a GPU, a TPU or a CPU with AMX, "
+                              "float32 elsewhere (rsjax.hardware), resolved when the config is built, so "
+                              "config.json and the checkpoint record the resolved dtype", static=True,
+                              choices=TARGET_DTYPES)
     actor_critic: str = param("updated", "critic the actor loss reads: 'updated' (after this update's "
                               "critic step, as SB3 and CleanRL) or 'previous' (before it, as brax and the "
                               "original SAC: the two steps are then independent and XLA runs them side by "
@@ -200,6 +204,15 @@ def validate(cfg: Config) -> Config:
     return cfg
 
 
+def resolve(cfg: Config) -> Config:
+    """``cfg`` with ``target_dtype="auto"`` replaced by what it means on this machine
+    (``rsjax.hardware.auto_target_dtype``); any other value is kept."""
+    if cfg.target_dtype != "auto":
+        return cfg
+    from rsjax.hardware import auto_target_dtype
+    return cfg.replace(target_dtype=auto_target_dtype())
+
+
 def _is_nan(v) -> bool:
     try:
         return bool(math.isnan(float(v)))
@@ -229,7 +242,7 @@ def make_config(**kwargs) -> Config:
     if spec is not None:
         for name in TASK_FIELDS:
             kwargs.setdefault(name, getattr(spec, name))
-    cfg = Config(**kwargs)
+    cfg = resolve(Config(**kwargs))
     variant = algos.REGISTRY.get(cfg.algo)
     if spec is not None and variant is not None and "dr_mu_low" in variant.fields:
         (mu_lo, sig_lo), (mu_hi, sig_hi) = spec.dr_low, spec.dr_high

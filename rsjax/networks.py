@@ -8,8 +8,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from rsjax.config import OBS_TRANSFORMS
-
+OBS_TRANSFORMS = ("identity", "symlog")      # what the networks see of an observation (Networks.inputs)
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
@@ -24,25 +23,45 @@ class MLP(nn.Module):
         return nn.Dense(self.out)(x)
 
 
+def _layers(params):
+    """The (kernel, bias) of an ``MLP``'s Dense layers, in order."""
+    p = params["params"]["MLP_0"]
+    return [(p[n]["kernel"], p[n]["bias"]) for n in sorted(p, key=lambda n: int(n.split("_")[1]))]
+
+
+def _dense(x, k, b, dtype):
+    if dtype is None or dtype == jnp.float32:
+        return jnp.dot(x, k) + b
+    return jnp.dot(x.astype(dtype), k.astype(dtype), preferred_element_type=jnp.float32) + b
+
+
+def _rest(layers, h, dtype):
+    """The layers after the first, applied to the first layer's pre-activation ``h``."""
+    for k, b in layers[1:]:
+        h = _dense(nn.relu(h), k, b, dtype)
+    return h
+
+
 def mlp_apply(params, x, dtype=None):
     """Apply ``MLP`` parameters to x with matmul inputs in ``dtype`` (None: float32),
     always accumulating and returning float32.
 
-    Reduced precision matters only where it is cheap and safe: on this CPU a
-    bfloat16 x bfloat16 -> float32 matmul is ~4.5x faster than float32, while a
+    Reduced precision matters only where it is cheap and safe: on a CPU with AMX a
+    bfloat16 x bfloat16 -> float32 matmul is ~3.5x faster than float32, while a
     bfloat16-output matmul (what a bfloat16 flax Dense does) is slower than float32.
     """
-    p = params["params"]["MLP_0"]
-    names = sorted(p, key=lambda n: int(n.split("_")[1]))
-    for i, name in enumerate(names):
-        k, b = p[name]["kernel"], p[name]["bias"]
-        if dtype is None or dtype == jnp.float32:
-            x = jnp.dot(x, k) + b
-        else:
-            x = jnp.dot(x.astype(dtype), k.astype(dtype), preferred_element_type=jnp.float32) + b
-        if i < len(names) - 1:
-            x = nn.relu(x)
-    return x
+    layers = _layers(params)
+    return _rest(layers, _dense(x, *layers[0], dtype), dtype)
+
+
+def _first_layer_moved(x, moved, dt, kernel, bias):
+    """W x_k + b for K copies x_k of x (B, D) that differ from it by dt (K, B, n) in the entries
+    ``moved`` (n static indices): (x W + b)[None] + sum_j dt_j W[moved_j], a matmul over the B rows and
+    a rank-n update instead of a matmul over the K x B copies (float32)."""
+    h = (jnp.dot(x, kernel[:x.shape[-1]]) + bias)[None]
+    for j, i in enumerate(moved):
+        h = h + dt[..., j, None] * kernel[i]
+    return h
 
 
 def actor_head(out):
@@ -143,3 +162,40 @@ class Networks:
 
     def q_min(self, critic_params, obs, action, dtype=None):
         return jnp.min(self.q_twin(critic_params, obs, action, dtype), axis=0)
+
+    def perturbed_q(self, actor_params, critic_params, obs, idx, z_k, key, dtype=None):
+        """Qmin(x_k, a_k), a_k ~ pi(.|x_k), for the K copies x_k of ``obs`` (B, D) whose entries
+        ``idx`` are ``z_k`` (K, B, n): (K, B) (E7's perturbed term; ``perturbed_q_copies`` is the
+        same thing written directly).
+
+        The copies differ from ``obs`` only in those entries, so every first layer is
+        ``_first_layer_moved``: the (K, B, D) copies are never built and the first matmuls run
+        over B rows, not K x B (the critic's action columns still differ per k: one matmul of A
+        columns). The later layers take ``dtype`` matmul inputs; the actions' log-probabilities
+        are not computed. Equal to ``perturbed_q_copies`` up to float rounding (tested).
+        """
+        K, B, n = z_k.shape
+        d = obs.shape[-1]
+        moved = tuple(int(i) % d for i in idx)
+        x = self.inputs(obs)
+        dt = self.inputs(z_k) - x[:, jnp.asarray(moved)][None]          # what the networks see move
+        actor = _layers(actor_params)
+        h = _first_layer_moved(x, moved, dt, *actor[0]).reshape(K * B, -1)
+        mean, log_std = actor_head(_rest(actor, h, dtype))
+        xi = jax.random.normal(key, mean.shape)                          # as sample_action draws it
+        a_k = jnp.tanh(mean + jnp.exp(log_std) * xi)
+
+        def q(p):
+            critic = _layers(p)
+            k1, b1 = critic[0]
+            h = _first_layer_moved(x, moved, dt, k1, b1).reshape(K * B, -1) + jnp.dot(a_k, k1[d:])
+            return _rest(critic, h, dtype)[..., 0]
+        return jnp.min(jax.vmap(q)(critic_params), axis=0).reshape(K, B)
+
+    def perturbed_q_copies(self, actor_params, critic_params, obs, idx, z_k, key, dtype=None):
+        """``perturbed_q`` computed on the K x B copies themselves (the reference)."""
+        K, B, _ = z_k.shape
+        copies = jnp.broadcast_to(obs, (K,) + obs.shape).at[..., jnp.asarray(idx)].set(z_k)
+        flat = copies.reshape(K * B, -1)
+        a_k, _ = self.policy(actor_params, flat, key, dtype)
+        return self.q_min(critic_params, flat, a_k, dtype).reshape(K, B)

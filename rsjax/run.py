@@ -31,7 +31,8 @@ import time
 import jax
 
 from rsjax import checkpoint, io, plots
-from rsjax.config import STATIC_FIELDS, Config, from_dict, to_dict, validate
+from rsjax.config import STATIC_FIELDS, Config, from_dict, resolve, to_dict, validate
+from rsjax.hardware import auto_target_dtype
 from rsjax.train import Trainer, make_train
 
 _PROGRAMS: collections.OrderedDict = collections.OrderedDict()
@@ -163,6 +164,7 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
     after a checkpoint when SIGINT/SIGTERM arrived.
     """
     say = (lambda *_: None) if quiet else log
+    cfg = resolve(cfg)               # config.json and the checkpoints record the resolved target dtype
     os.makedirs(out_dir, exist_ok=True)
     ckpt_dir = os.path.join(out_dir, "checkpoints")
     metrics_path = os.path.join(out_dir, "metrics.jsonl")
@@ -175,6 +177,10 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
         ts = _restore(out_dir, init, cfg, seed, log)
         start = int(ts.chunk)
         rows = read_metrics(metrics_path, start, log)
+        here = auto_target_dtype()
+        if cfg.robust and cfg.target_dtype != here:
+            say(f"note: {out_dir} trains with target dtype {cfg.target_dtype} (recorded); this machine's "
+                f"'auto' is {here}; the run keeps {cfg.target_dtype}")
         if start >= cfg.num_chunks:
             say(f"{out_dir} is complete: env step {int(ts.env_steps)}/{cfg.total_steps}; nothing to resume")
         else:

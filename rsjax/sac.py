@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from rsjax.hardware import auto_target_dtype
 from rsjax.networks import Networks
 from rsjax.robust import rs_target
 
@@ -59,15 +60,15 @@ def twin_critic_loss(nets: Networks, critic_params, obs, action, y):
 def critic_target(nets: Networks, variant, agent: AgentState, batch, key, cfg, env, extra=None):
     """y of E7 for a batch (gradient-free), with the variant's target hooks."""
     alpha = jnp.exp(agent.log_alpha)
-    dtype = jnp.bfloat16 if cfg.target_dtype == "bfloat16" else None
+    name = auto_target_dtype() if cfg.target_dtype == "auto" else cfg.target_dtype   # (make_config resolves it)
+    dtype = jnp.bfloat16 if name == "bfloat16" else None
     next_obs = batch["next_obs"]
     if variant.target_obs is not None:
         next_obs = variant.target_obs(nets, agent, next_obs, key, cfg)
     y = rs_target(
         key, batch["reward"], batch["terminated"], next_obs,
         lambda o, k: nets.policy(agent.actor, o, k), lambda o, a: nets.q_min(agent.target, o, a),
-        target_policy=lambda o, k: nets.policy(agent.actor, o, k, dtype),
-        target_q=lambda o, a: nets.q_min(agent.target, o, a, dtype),
+        perturbed_q=lambda z_k, k: nets.perturbed_q(agent.actor, agent.target, next_obs, env.perturb_idx, z_k, k, dtype),
         alpha=alpha, gamma=cfg.gamma, beta=cfg.beta, c=cfg.c, tau=cfg.tau * cfg.reward_scale,
         K=cfg.K if (variant.robust and cfg.K > 0) else 0, context_idx=env.perturb_idx,
         low=env.perturb_low, high=env.perturb_high)

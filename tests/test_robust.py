@@ -137,11 +137,43 @@ def test_reduced_precision_target_close_to_float32(dtype):
     env = envs_mjx.make("point_acc")
     nets = Networks(env.obs_size, env.action_size, (64, 64))
     agent, batch = _batch_and_agent(env, nets, jax.random.PRNGKey(11))
-    cfg = make_config(env="point_acc", algo="rs_sac", beta=0.3, K=16)
+    cfg = make_config(env="point_acc", algo="rs_sac", beta=0.3, K=16, target_dtype="float32")
     y32 = sac.critic_target(nets, algos.get(cfg.algo), agent, batch, jax.random.PRNGKey(12), cfg, env)
     ylo = sac.critic_target(nets, algos.get(cfg.algo), agent, batch, jax.random.PRNGKey(12), cfg.replace(target_dtype=dtype), env)
     scale = float(jnp.abs(y32).max())
     assert float(jnp.abs(ylo - y32).max()) < 0.02 * scale + 0.02
+
+
+@pytest.mark.parametrize("idx, transform", [((6,), "identity"), ((-1,), "symlog"), ((1, 3), "identity")])
+def test_perturbed_values_without_copies_equal_the_copies(idx, transform):
+    """Networks.perturbed_q (first layers as a rank-n update, no (K, B, D) copies) is the K x B copies
+    through the actor and the twin critic, to float32 rounding; the same random actions."""
+    from rsjax.robust import perturb_values
+    nets = Networks(7, 3, (64, 32), transform)
+    actor, critic = nets.init(jax.random.PRNGKey(20))
+    obs = jax.random.normal(jax.random.PRNGKey(21), (48, 7)) * 2.0
+    zk = perturb_values(jax.random.PRNGKey(22), obs[:, jnp.asarray(idx)], 16, 0.5, (-1.0,) * len(idx), (1.0,) * len(idx))
+    lean = nets.perturbed_q(actor, critic, obs, idx, zk, jax.random.PRNGKey(23))
+    ref = nets.perturbed_q_copies(actor, critic, obs, idx, zk, jax.random.PRNGKey(23))
+    assert lean.shape == (16, 48)
+    np.testing.assert_allclose(lean, ref, rtol=1e-5, atol=1e-5)
+    other = nets.perturbed_q(actor, critic, obs, idx, zk, jax.random.PRNGKey(24))     # the key moves the actions
+    assert float(jnp.abs(other - ref).max()) > 1e-3
+    lo = nets.perturbed_q(actor, critic, obs, idx, zk, jax.random.PRNGKey(23), jnp.bfloat16)
+    assert lo.dtype == jnp.float32 and float(jnp.abs(lo - ref).max()) < 0.02 * float(jnp.abs(ref).max()) + 0.02
+
+
+def test_rs_target_with_perturbed_q_equals_the_copies_path():
+    env = envs_mjx.make("point_acc")
+    nets = Networks(env.obs_size, env.action_size, (32, 32))
+    agent, batch = _batch_and_agent(env, nets, jax.random.PRNGKey(25))
+    cfg = make_config(env="point_acc", algo="rs_sac", beta=0.3, K=8, target_dtype="float32")
+    y = sac.critic_target(nets, algos.get(cfg.algo), agent, batch, jax.random.PRNGKey(26), cfg, env)
+    kw = dict(alpha=jnp.exp(agent.log_alpha), gamma=cfg.gamma, beta=cfg.beta, c=cfg.c, tau=cfg.tau, K=cfg.K,
+              context_idx=env.perturb_idx, low=env.perturb_low, high=env.perturb_high)
+    ref = rs_target(jax.random.PRNGKey(26), batch["reward"], batch["terminated"], batch["next_obs"],
+                    lambda o, k: nets.policy(agent.actor, o, k), lambda o, a: nets.q_min(agent.target, o, a), **kw)
+    np.testing.assert_allclose(y, ref, rtol=1e-5, atol=1e-5)
 
 
 def test_replay_ring_buffer_wraps_and_samples_valid_rows():

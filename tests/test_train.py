@@ -134,6 +134,30 @@ def test_fresh_run_refuses_to_overwrite_checkpoints(learned_run):
         run(cfg, out, seed=0, quiet=True)
 
 
+def test_auto_target_dtype_is_resolved_and_a_resume_keeps_the_recorded_one(tmp_path, small_kwargs):
+    from rsjax.hardware import auto_target_dtype
+    from rsjax.run import load_run_config
+    assert auto_target_dtype("cpu", frozenset({"avx2", "fma", "avx512f"})) == "float32"
+    assert auto_target_dtype("cpu", frozenset({"avx2", "amx_tile", "amx_bf16"})) == "bfloat16"
+    assert auto_target_dtype("gpu") == "bfloat16" and auto_target_dtype("tpu") == "bfloat16"
+    here = auto_target_dtype()
+    kw = {**small_kwargs, "total_steps": 1500}
+    assert make_config(**kw).target_dtype == here
+    other = "float32" if here == "bfloat16" else "bfloat16"
+    assert make_config(**kw, target_dtype=other).target_dtype == other        # an explicit dtype wins
+    # a run folder records the resolved dtype even if handed an unresolved config
+    run(make_config(**kw).replace(target_dtype="auto"), str(tmp_path / "a"), quiet=True, stop_after_chunks=1)
+    assert json.load(open(tmp_path / "a" / "config.json"))["config"]["target_dtype"] == here
+    # a run made where auto meant the other dtype resumes here with it, and says so in one line
+    run(make_config(**kw, target_dtype=other), str(tmp_path / "b"), quiet=True, stop_after_chunks=1)
+    cfg, seed = load_run_config(str(tmp_path / "b"))
+    lines = []
+    res = run(cfg, str(tmp_path / "b"), seed, resume=True, log=lines.append)
+    assert int(res["state"].chunk) == cfg.num_chunks and cfg.target_dtype == other
+    notes = [x for x in lines if x.startswith("note:")]
+    assert len(notes) == 1 and f"target dtype {other} (recorded)" in notes[0] and f"'auto' is {here}" in notes[0]
+
+
 def test_nan_loss_stops_with_a_clear_error(tmp_path, small_kwargs):
     cfg = make_config(**{**small_kwargs, "critic_lr": 1e30, "actor_lr": 1e30})   # shares SMALL's compile
     with pytest.raises(TrainingDiverged, match="non-finite"):

@@ -144,10 +144,13 @@ def git_commit():
 def differing_fields(recorded: dict, now: dict):
     """Fields whose values differ (a piece of other settings is not reused). A field the
     recorded config lacks counts as its default if it was declared ``later`` (added after the
-    piece could have been made, ``config.with_later_defaults``), and is otherwise not compared."""
+    piece could have been made, ``config.with_later_defaults``), and is otherwise not compared. The
+    target dtype is not compared where no K path reads it (SAC and the SAC-type baselines)."""
+    from rsjax import algos
     from rsjax.config import with_later_defaults
     recorded = with_later_defaults(recorded)
-    return [k for k in now if k in recorded and recorded[k] != now[k]]
+    inert = set() if algos.get(now["algo"]).robust and now["K"] > 0 else {"target_dtype"}   # no K path: unread
+    return [k for k in now if k in recorded and k not in inert and recorded[k] != now[k]]
 
 
 def score_fn(env, nets, mus, sigmas, episodes, eval_seed):
