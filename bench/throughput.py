@@ -88,10 +88,12 @@ def measure(cfg_kwargs, timed_steps: int, chunk_steps: int, seed: int = 0) -> di
     return {"compile_s": compile_s, **timed()}
 
 
-def bare_updates(cfg_kwargs, n: int = 200, seed: int = 0):
+def bare_updates(cfg_kwargs, n: int = 200, seed: int = 0, copies: bool = False):
     """The bare update (critic, actor, temperature, Polyak; no physics, no buffer) as
     ``(f, args, update, update_args)``: ``f(*args)`` runs ``n`` updates on one fixed batch
-    in one jitted ``lax.scan``; ``update(*update_args)`` is one of them (for tracing)."""
+    in one jitted ``lax.scan``; ``update(*update_args)`` is one of them (for tracing).
+    ``copies``: RS-SAC's K path as it was before it stopped building the (K, B, D) copies
+    (``Networks.perturbed_q_copies``), for the before/after in one run."""
     import jax
 
     from rsjax import replay, sac
@@ -103,8 +105,16 @@ def bare_updates(cfg_kwargs, n: int = 200, seed: int = 0):
     ts = jax.jit(train.init)(jax.random.PRNGKey(seed))
     batch = replay.sample(ts.buffer, jax.random.PRNGKey(1), cfg.batch_size)
 
+    nets = train.nets
+    if copies:
+        from rsjax.networks import Networks
+
+        class CopiesNetworks(Networks):
+            perturbed_q = Networks.perturbed_q_copies
+        nets = CopiesNetworks(nets.obs_size, nets.action_size, nets.hidden, nets.obs_transform)
+
     def update(agent, key):
-        return sac.update(train.nets, train.variant, agent, batch, key, cfg, train.env, ts.extra)[0]
+        return sac.update(nets, train.variant, agent, batch, key, cfg, train.env, ts.extra)[0]
 
     def updates(agent, key):
         return jax.lax.scan(lambda a, k: (update(a, k), None), agent, jax.random.split(key, n))[0]
@@ -112,9 +122,9 @@ def bare_updates(cfg_kwargs, n: int = 200, seed: int = 0):
     return jax.jit(updates), (ts.agent, jax.random.PRNGKey(2)), update, (ts.agent, jax.random.PRNGKey(3))
 
 
-def measure_update(cfg_kwargs, n: int = 200, seed: int = 0) -> dict:
+def measure_update(cfg_kwargs, n: int = 200, seed: int = 0, copies: bool = False) -> dict:
     """ms of the bare update (``bare_updates``): what the matmul floor bounds."""
-    f, args, _, _ = bare_updates(cfg_kwargs, n, seed)
+    f, args, _, _ = bare_updates(cfg_kwargs, n, seed, copies)
     ms = _best_ms(f, *args, n=1, rounds=5) / n
     return {"bare_update_ms": round(ms, 4)}
 
@@ -190,22 +200,31 @@ def main(argv=None):
     mm = matmul_floor()
     floor = floor_model(mm)
     print("matmul ms: " + ", ".join(f"{k} {v}" for k, v in mm.items()), flush=True)
-    bare = {} if a.brax_only else {name: measure_update(dict(kw, env=a.env)) for name, kw in
-            (("sac", dict(PAPER, algo="sac")), ("sac_previous_critic", dict(PAPER, algo="sac", actor_critic="previous")),
-             ("rs_sac_k16_bf16", dict(PAPER, algo="rs_sac", K=16)),
-             ("rs_sac_k16_f32", dict(PAPER, algo="rs_sac", K=16, target_dtype="float32")))}
+    rs = dict(PAPER, algo="rs_sac", K=16)
+    bare = {} if a.brax_only else {name: measure_update(dict(kw, env=a.env), copies=copies) for name, kw, copies in
+            (("sac", dict(PAPER, algo="sac"), False),
+             ("sac_previous_critic", dict(PAPER, algo="sac", actor_critic="previous"), False),
+             ("rs_sac_k16_bf16", dict(rs, target_dtype="bfloat16"), False),
+             ("rs_sac_k16_f32", dict(rs, target_dtype="float32"), False),
+             ("rs_sac_k16_bf16_copies", dict(rs, target_dtype="bfloat16"), True),    # the K path before
+             ("rs_sac_k16_f32_copies", dict(rs, target_dtype="float32"), True))}
     bare_ratio = {} if a.brax_only else {"sac_update_vs_floor": bare["sac"]["bare_update_ms"] / floor["sac_ms"],
                   "sac_previous_critic_update_vs_floor": bare["sac_previous_critic"]["bare_update_ms"]
                   / floor["sac_ms"],
                   "rs_sac_k16_bf16_update_vs_floor": bare["rs_sac_k16_bf16"]["bare_update_ms"]
                   / floor["rs_sac_k16_bf16_ms"],
                   "rs_sac_k16_f32_update_vs_floor": bare["rs_sac_k16_f32"]["bare_update_ms"]
+                  / floor["rs_sac_k16_f32_ms"],
+                  "rs_sac_k16_bf16_copies_update_vs_floor": bare["rs_sac_k16_bf16_copies"]["bare_update_ms"]
+                  / floor["rs_sac_k16_bf16_ms"],
+                  "rs_sac_k16_f32_copies_update_vs_floor": bare["rs_sac_k16_f32_copies"]["bare_update_ms"]
                   / floor["rs_sac_k16_f32_ms"]}
     for k, v in bare.items():
         print(f"bare update {k:18s} {v['bare_update_ms']:.3f} ms", flush=True)
     if a.updates_only:
+        from rsjax.hardware import describe
         out = {"bench": "throughput --updates-only", "time": time.strftime("%Y-%m-%d %H:%M:%S"),
-               "device": str(jax.devices()[0]), "matmul_ms": mm, "floor_ms_per_update": floor,
+               "device": str(jax.devices()[0]), "machine": describe(), "matmul_ms": mm, "floor_ms_per_update": floor,
                "bare_update": bare, "ratios": {k: round(v, 3) for k, v in bare_ratio.items()}}
         for k, v in out["ratios"].items():
             print(f"{k:32s} {v:.3f}x")
