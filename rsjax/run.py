@@ -31,6 +31,7 @@ import time
 import jax
 
 from rsjax import checkpoint, io, plots
+from rsjax.monitor import Monitor
 from rsjax.config import STATIC_FIELDS, Config, from_dict, resolve, to_dict, validate
 from rsjax.hardware import auto_target_dtype
 from rsjax.train import Trainer, make_train
@@ -163,8 +164,8 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
     and before its checkpoint, e.g. to keep policy snapshots. Raises ``Interrupted``
     after a checkpoint when SIGINT/SIGTERM arrived.
     """
-    say = (lambda *_: None) if quiet else log
     cfg = resolve(cfg)               # config.json and the checkpoints record the resolved target dtype
+    say = (lambda *_: None) if quiet else log
     os.makedirs(out_dir, exist_ok=True)
     ckpt_dir = os.path.join(out_dir, "checkpoints")
     metrics_path = os.path.join(out_dir, "metrics.jsonl")
@@ -198,7 +199,25 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
         say(f"[{cfg.env} {cfg.algo}] compiled init and ran {cfg.prefill_iters * cfg.num_envs} "
             f"random steps in {time.time() - t0:.1f}s; {cfg.num_chunks} chunks of {steps_per_chunk} steps follow")
     io.write_jsonl(metrics_path, rows)
+    steps_now = cfg.prefill_iters * cfg.num_envs + start * steps_per_chunk
+    mon = Monitor(out_dir, cfg.total_steps, steps_now, f"{cfg.env} {cfg.algo}", log=log, quiet=quiet,
+                  purge_step=steps_now + 1 if resume else None)
+    try:
+        ts, rows = _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, checkpoint_every,
+                         on_chunk, mon, t0)
+    finally:
+        mon.close()
+    if rows:
+        plots.learning_curve(rows, os.path.join(out_dir, "learning_curve.png"),
+                             title=f"{cfg.env} {cfg.algo} (seed {seed})")
+    return {"state": ts, "metrics": rows, "out_dir": out_dir}
 
+
+def _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, checkpoint_every, on_chunk, mon, t0):
+    """The chunks of ``run`` from ``start``: metrics, checks, progress, checkpoints, signals."""
+    ckpt_dir = os.path.join(out_dir, "checkpoints")
+    metrics_path = os.path.join(out_dir, "metrics.jsonl")
+    steps_per_chunk = cfg.chunk_iters * cfg.num_envs
     done_here = 0
     t_loop = time.time()
     steps_at_loop = None
@@ -231,10 +250,10 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
                     + ". Try a lower learning rate or a larger tau.")
             eta = (cfg.total_steps - m["env_steps"]) / max(sps, 1e-9)
             ret = m["episode_return"]
-            say(f"[{cfg.env} {cfg.algo}] step {int(m['env_steps'])}/{cfg.total_steps} "
-                f"({100 * m['env_steps'] / cfg.total_steps:3.0f}%) | {sps:6.1f} steps/s | ETA {_fmt_time(eta)} "
-                f"| return {ret:8.2f} ({int(m['episodes'])} ep) | critic {m['critic_loss']:.3g} "
-                f"| actor {m['actor_loss']:.3g} | alpha {m['alpha']:.3g}")
+            mon.chunk(m, f"[{cfg.env} {cfg.algo}] step {int(m['env_steps'])}/{cfg.total_steps} "
+                      f"({100 * m['env_steps'] / cfg.total_steps:3.0f}%) | {sps:6.1f} steps/s | ETA {_fmt_time(eta)} "
+                      f"| return {ret:8.2f} ({int(m['episodes'])} ep) | critic {m['critic_loss']:.3g} "
+                      f"| actor {m['actor_loss']:.3g} | alpha {m['alpha']:.3g}")
             done_here += 1
             last_chunk = i + 1 == cfg.num_chunks
             stopping = stop_after_chunks is not None and done_here >= stop_after_chunks
@@ -246,7 +265,4 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
                                   f"checkpoint saved in {ckpt_dir}", flag["signum"], int(m["env_steps"]))
             if stopping:
                 break
-    if rows:
-        plots.learning_curve(rows, os.path.join(out_dir, "learning_curve.png"),
-                             title=f"{cfg.env} {cfg.algo} (seed {seed})")
-    return {"state": ts, "metrics": rows, "out_dir": out_dir}
+    return ts, rows

@@ -27,6 +27,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from rsjax import io
 from rsjax.config import STATIC_FIELDS, TUNABLE_FIELDS, Config, stack, to_dict, validate
+from rsjax.monitor import events, write_scalars
 from rsjax.train import make_train
 
 
@@ -45,6 +46,14 @@ def population(base: Config, grid: dict, seeds):
             configs.append(cfg)
             member_seeds.append(int(s))
     return configs, member_seeds
+
+
+def member_names(configs, seeds):
+    """A name per member from the tunable fields that differ within the population and the seed,
+    e.g. ``beta=0.1,c=0.5,seed=0`` (its TensorBoard stream: ``OUT/tb/NAME``)."""
+    varying = [n for n in TUNABLE_FIELDS if len({repr(float(getattr(c, n))) for c in configs}) > 1]
+    return [",".join([f"{n}={float(getattr(c, n)):g}" for n in varying] + [f"seed={s}"])
+            for c, s in zip(configs, seeds)]
 
 
 def run_mesh(devices=None) -> Mesh:
@@ -91,10 +100,14 @@ def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None
     hist = []
     if not quiet and n_dev > 1:
         log(f"[sweep] {n_runs} runs (+{pad} padding) sharded over {n_dev} devices")
+    writers = [events(os.path.join(out_dir, "tb", name)) for name in member_names(configs, seeds)] \
+        if out_dir and jax.process_index() == 0 else []
     for i in range(base.num_chunks):
         ts, m = chunk(ts, batched)
         m = jax.tree_util.tree_map(lambda x: np.asarray(x)[:n_runs], _gather(m))
         hist.append(m)
+        for j, w in enumerate(writers):
+            write_scalars(w, int(m["env_steps"][j]), {k: float(v[j]) for k, v in m.items()})
         if on_chunk is not None:
             on_chunk(i, ts, n_runs)
         if not quiet:
@@ -104,6 +117,8 @@ def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None
             log(f"[sweep {len(configs)} runs] chunk {i + 1}/{base.num_chunks} | {el:.0f}s elapsed, "
                 f"ETA {eta:.0f}s | return mean {np.nanmean(ret):.2f} min {np.nanmin(ret):.2f} "
                 f"max {np.nanmax(ret):.2f}")
+    for w in writers:
+        w.close()
     metrics = {k: np.stack([h[k] for h in hist]) for k in hist[0]} if hist else {}
     rows = []
     for j, (cfg, seed) in enumerate(zip(configs, seeds)):

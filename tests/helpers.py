@@ -58,3 +58,27 @@ class Task:
     def first_state(self, seed: int = 0, params=None):
         """reset(PRNGKey(seed), params), by default under the task's nominal context process."""
         return self.reset(jax.random.PRNGKey(seed), self.env.default_params if params is None else params)
+
+
+def read_events(folder: str) -> dict:
+    """Every scalar of the TensorBoard event files in ``folder`` as {tag: [(step, value), ...]} in file
+    order, and the purge steps of the files' session-start events under the key None. Read with
+    tensorboardX's own protobuf (the files are TFRecords: length, its CRC, the event, its CRC)."""
+    import glob
+    import os
+    import struct
+
+    from tensorboardX.proto import event_pb2
+    out: dict = {None: []}
+    for path in sorted(glob.glob(os.path.join(folder, "events.out.tfevents.*")), key=os.path.getmtime):
+        data = open(path, "rb").read()
+        i = 0
+        while i + 12 <= len(data):
+            (n,) = struct.unpack("<Q", data[i:i + 8])
+            ev = event_pb2.Event.FromString(data[i + 12:i + 12 + n])
+            i += 12 + n + 4
+            if ev.HasField("session_log") and ev.session_log.status == ev.session_log.START:
+                out[None].append(ev.step)
+            for v in ev.summary.value:
+                out.setdefault(v.tag, []).append((ev.step, v.simple_value))
+    return out
