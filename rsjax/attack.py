@@ -147,6 +147,12 @@ def write(out_dir, curve, search: Search, title=""):
 
 
 def attack_run(run_dir, eps_values, search: Search = Search(), log=print):
+    from rsjax.lock import writer_lock
+    with writer_lock(os.path.join(run_dir, "attack", ".lock"), f"the attack of {run_dir}", log):
+        return _attack_run(run_dir, eps_values, search, log)
+
+
+def _attack_run(run_dir, eps_values, search, log):
     from rsjax.run import restore_run
 
     cfg, _, trainer, ts = restore_run(run_dir, log)

@@ -51,6 +51,7 @@ def train(argv=None, prog: str = "python train.py"):
     enable_compilation_cache()
     from rsjax import checkpoint
     from rsjax.config import make_config
+    from rsjax.lock import Locked
     from rsjax.run import Interrupted, TrainingDiverged, load_run_config, run
 
     out = a.resume or a.out
@@ -71,7 +72,7 @@ def train(argv=None, prog: str = "python train.py"):
     except Interrupted as e:
         print(f"{e}; resume with: {prog} --resume {shlex.quote(out)}", file=sys.stderr)
         sys.exit(128 + e.signum)
-    except (ValueError, checkpoint.CheckpointError, TrainingDiverged) as e:
+    except (ValueError, checkpoint.CheckpointError, TrainingDiverged, Locked) as e:
         sys.exit(f"error: {e}")
 
 
@@ -150,5 +151,5 @@ def main(argv=None):
         return 0
     if argv[0] not in SUBCOMMANDS:
         sys.exit(f"error: unknown command {argv[0]!r}; one of {', '.join(SUBCOMMANDS)} (rsjax --help)")
-    fn = SUBCOMMANDS[argv[0]][0]
-    return fn(argv[1:], prog=f"rsjax {argv[0]}")
+    rc = SUBCOMMANDS[argv[0]][0](argv[1:], prog=f"rsjax {argv[0]}")
+    return rc if isinstance(rc, int) else 0          # the library calls return results, not exit codes

@@ -12,6 +12,7 @@ restores the run's latest checkpoint and writes ``RUN_DIR/eval/robustness.csv``,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -21,6 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from rsjax import io
+from rsjax.lock import writer_lock
+from rsjax.monitor import events, write_scalars
 from rsjax.rollout import episode_return
 
 
@@ -70,6 +73,13 @@ def evaluate_run(run_dir: str, episodes: int = 8, mus=None, sigmas=None, seed: i
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if any(s < 0 for s in sigmas):
         raise ValueError(f"sigma values must be >= 0, got {sigmas}")
+    with writer_lock(os.path.join(run_dir, "eval", ".lock"), f"the evaluation of {run_dir}", log):
+        return _evaluate(run_dir, loaded, episodes, mus, sigmas, seed, log)
+
+
+def _evaluate(run_dir, loaded, episodes, mus, sigmas, seed, log):
+    from rsjax.run import restore_run
+
     cfg, _, train, ts = restore_run(run_dir, log, loaded)
     env = train.env
     t0 = time.time()
@@ -81,6 +91,8 @@ def evaluate_run(run_dir: str, episodes: int = 8, mus=None, sigmas=None, seed: i
                             title=f"{cfg.env} {cfg.algo} after {int(ts.env_steps):,} env steps: mean return "
                                   f"of {episodes} episodes per cell", train_context=(cfg.mu, cfg.sigma))
     log(f"grid average return {summary['grid_average']:.2f}; wrote {os.path.join(run_dir, 'eval')}")
+    with contextlib.closing(events(run_dir)) as tb:          # beside the run's training curves
+        write_scalars(tb, int(ts.env_steps), {"grid_average": summary["grid_average"]}, prefix="eval/")
     return summary
 
 

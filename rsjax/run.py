@@ -31,6 +31,7 @@ import time
 import jax
 
 from rsjax import checkpoint, io, plots
+from rsjax.lock import writer_lock
 from rsjax.monitor import Monitor
 from rsjax.config import STATIC_FIELDS, Config, from_dict, resolve, to_dict, validate
 from rsjax.hardware import auto_target_dtype
@@ -162,8 +163,14 @@ def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
     interruption would; the state is checkpointed), for tests and time-boxed jobs.
     ``on_chunk(i, state)``, if given, is called on the host after chunk i (from 0)
     and before its checkpoint, e.g. to keep policy snapshots. Raises ``Interrupted``
-    after a checkpoint when SIGINT/SIGTERM arrived.
+    after a checkpoint when SIGINT/SIGTERM arrived, ``rsjax.lock.Locked`` (naming the holder) when
+    another process writes ``out_dir``.
     """
+    with writer_lock(os.path.join(out_dir, ".lock"), f"the run {out_dir}", log):
+        return _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, quiet, on_chunk)
+
+
+def _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, quiet, on_chunk) -> dict:
     cfg = resolve(cfg)               # config.json and the checkpoints record the resolved target dtype
     say = (lambda *_: None) if quiet else log
     os.makedirs(out_dir, exist_ok=True)

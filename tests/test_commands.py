@@ -106,3 +106,49 @@ def test_a_sweep_writes_one_stream_per_member(tmp_path, small_kwargs):
     for j, name in enumerate(names):
         ev = read_events(os.path.join(tmp_path, "tb", name))
         np.testing.assert_allclose([v for _, v in ev["train/alpha"]], res["metrics"]["alpha"][:, j], rtol=1e-6)
+
+
+def test_a_second_writer_is_refused_naming_the_holder_and_a_dead_holder_is_taken_over(tmp_path):
+    """Two processes: one holds a run folder's lock, the other is refused with one line naming it;
+    once the holder is killed (-9), the lock is taken over with a warning."""
+    import signal
+    import socket
+    import time
+    from rsjax.lock import Locked, writer_lock
+    lock = str(tmp_path / "run" / ".lock")
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from rsjax.lock import writer_lock\n"
+                               f"with writer_lock({lock!r}):\n    print('held', flush=True); time.sleep(60)"],
+                              stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    assert holder.stdout.readline().strip() == "held"
+    with pytest.raises(Locked, match=rf"the run is being written by pid {holder.pid} on {socket.gethostname()} "
+                                     r"since \d{4}-\d\d-\d\d \d\d:\d\d:\d\d \(lock .*\.lock\)"):
+        with writer_lock(lock, "the run"):
+            pass
+    r = subprocess.run([_rsjax(), "train", *TINY, "--out", str(tmp_path / "run")], capture_output=True, text=True)
+    assert r.returncode == 1 and r.stderr.strip().startswith(f"error: the run {tmp_path / 'run'} is being written "
+                                                             f"by pid {holder.pid}")
+    holder.send_signal(signal.SIGKILL)
+    holder.wait()
+    time.sleep(0.1)
+    lines = []
+    with writer_lock(lock, "the run", log=lines.append):
+        assert lines == [f"warning: the run was left locked by pid {holder.pid} on {socket.gethostname()} since "
+                         + lines[0].split(" since ")[1]] and lines[0].endswith("no longer running; taken over")
+    with writer_lock(lock, "the run", log=lines.append):      # released cleanly: no warning the second time
+        assert len(lines) == 1
+
+
+@pytest.mark.slow
+def test_two_study_processes_split_the_pieces_and_each_summary_has_all(tmp_path):
+    out = str(tmp_path / "study")
+    args = [_rsjax(), "study", "robustness", *TINY, "--seeds", "0", "1", "--algos", "sac", "rs_sac",
+            "--episodes", "1", "--eval-policies", "1", "--grid-mu", "0.0", "--grid-sigma", "0.2", "--out", out]
+    procs = [subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+             for _ in range(2)]
+    logs = [p.communicate()[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], logs
+    made = [[x.split(": ", 1)[1] for x in log.splitlines() if "] piece " in x] for log in logs]
+    assert sorted(made[0] + made[1]) == sorted(f"{a} seed {s}" for a in ("sac", "rs_sac") for s in (0, 1)), logs
+    assert made[0] and made[1], "both processes made pieces"
+    s = json.load(open(os.path.join(out, "summary.json")))
+    assert s["missing"] == [] and len(s["done"]) == 4

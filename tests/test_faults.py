@@ -231,6 +231,9 @@ def test_fingerprint_is_stable_across_fields_added_later():
     computed (values pinned from commit 43765b4), so its run folders still resume; a later field
     set away from its default does change it."""
     from rsjax.checkpoint import fingerprint
-    assert fingerprint(make_config(env="point_acc", algo="sac"), 0) == "9899cfc6baeec44d"
-    assert fingerprint(make_config(env="hopper_acc", algo="rs_sac"), 3) == "960160f8e6d45008"
-    assert fingerprint(make_config(env="point_acc", algo="sac", actor_critic="previous"), 0) != "9899cfc6baeec44d"
+    # target_dtype as that version's run folders record it (its default then; "auto" resolves per machine now)
+    old = dict(target_dtype="bfloat16")
+    assert fingerprint(make_config(env="point_acc", algo="sac", **old), 0) == "9899cfc6baeec44d"
+    assert fingerprint(make_config(env="hopper_acc", algo="rs_sac", **old), 3) == "960160f8e6d45008"
+    assert fingerprint(make_config(env="point_acc", algo="sac", actor_critic="previous", **old), 0) \
+        != "9899cfc6baeec44d"

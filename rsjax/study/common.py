@@ -92,20 +92,28 @@ def run_pieces(pieces, *, force: bool, title: str, log=print, after=None):
     every one is checked before any trains, and again just before it trains (so a piece that
     another process finished meanwhile is not trained twice: skipped with a line). Progress lines
     count the pieces left at the start, so their ETA is that of the pieces left. ``after()`` runs
-    after each trained piece."""
+    after each trained piece. Each piece is made holding its lock (``seedS.lock`` beside it,
+    ``rsjax.lock``): a piece another process is making is skipped with a line, so two processes on
+    one study split its pieces, and each aggregate re-reads every finished piece."""
     left = []
     for label, path, cfg, expect, make in pieces:
         if finished_piece(path, cfg, expect, force):
             log(f"[{title}] {label}: found {path}, not retrained")
         else:
             left.append((label, path, cfg, expect, make))
+    from rsjax.lock import Locked, writer_lock
     say = progress(title, log)
     for n, (label, path, cfg, expect, make) in enumerate(left):
-        if finished_piece(path, cfg, expect, force):
-            log(f"[{title}] {label}: finished meanwhile by another process ({path}), not retrained")
+        try:
+            with writer_lock(path[:-len(".json")] + ".lock", f"piece {label}", log):
+                if finished_piece(path, cfg, expect, force):
+                    log(f"[{title}] {label}: finished meanwhile by another process ({path}), not retrained")
+                    continue
+                log(f"[{title}] piece {n + 1}/{len(left)}: {label}")
+                make()
+        except Locked as e:
+            log(f"[{title}] {label}: skipped here, {e}")
             continue
-        log(f"[{title}] piece {n + 1}/{len(left)}: {label}")
-        make()
         say(n + 1, len(left))
         if after is not None:
             after()

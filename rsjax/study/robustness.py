@@ -4,6 +4,7 @@ and writes ``ALGO/seed{S}.json`` + ``_actor.npz``; ``summarise_robustness`` aggr
 present (see ``rsjax.study`` and docs/results.md)."""
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 
@@ -12,6 +13,7 @@ import numpy as np
 
 from rsjax import io
 from rsjax.config import make_config, to_dict
+from rsjax.monitor import events, write_scalars
 from rsjax.study.common import curve_of, git_commit, run_pieces, score_fn, train_piece, with_finished
 from rsjax.study.report import summary_table
 from rsjax.run import programs
@@ -57,6 +59,9 @@ def grid_piece(cfg, seed: int, piece_path: str, snap_dir: str, chunks, rows, *, 
     os.makedirs(os.path.dirname(piece_path), exist_ok=True)
     np.savez_compressed(piece_path.replace(".json", "_actor.npz"), *jax.tree_util.tree_leaves(snaps[-1]))
     io.write_json(piece_path, piece, indent=None)
+    steps = cfg.prefill_iters * cfg.num_envs + chunks[-1] * cfg.chunk_iters * cfg.num_envs
+    with contextlib.closing(events(os.path.dirname(snap_dir))) as tb:      # in the run folder, beside its curves
+        write_scalars(tb, steps, {"grid_average": float(per.mean())}, prefix="eval/")
     return piece
 
 
