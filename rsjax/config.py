@@ -148,6 +148,8 @@ def _array(name, v):
     """v as a float array, or None when traced (a sweep: checked before stacking)."""
     if isinstance(v, jax.core.Tracer):
         return None
+    if isinstance(v, (list, tuple, dict, str, bool)):      # (a population's stacked leaves are arrays)
+        raise ValueError(f"{name} must be a number, got {v!r}")
     try:
         return np.asarray(v, np.float64)
     except (TypeError, ValueError):
@@ -236,7 +238,11 @@ def make_config(**kwargs) -> Config:
         for k, v in algos.get(algo).defaults.items():
             kwargs.setdefault(k, v)
     if "hidden" in kwargs:
-        kwargs["hidden"] = tuple(int(h) for h in kwargs["hidden"])
+        h = kwargs["hidden"]
+        if isinstance(h, (str, bytes)) or not hasattr(h, "__iter__") \
+                or not all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in h):
+            raise ValueError(f"hidden must be a non-empty tuple of positive ints, got {h!r}")
+        kwargs["hidden"] = tuple(int(x) for x in h)
     name = kwargs.get("env", Config.env)
     spec = envs_mjx.spec(name) if name in envs_mjx.NAMES else None    # (unknown: reported by validate)
     if spec is not None:
