@@ -10,7 +10,8 @@ first (which compiles). Prints one JSON line.
 
 brax 0.14 still calls ``jax.device_put_replicated``, which current jax removed;
 on one device it is "stack len(devices) copies of each leaf and put them on
-devices[0]", which ``_shim`` installs before brax's trainer is imported.
+devices[0]", which ``_shim`` (``envs_mjx.brax_env.patch_brax_trainers``) installs before brax's
+trainer is imported.
 """
 from __future__ import annotations
 
@@ -20,14 +21,8 @@ import time
 
 
 def _shim():
-    import jax
-    import jax.numpy as jnp
-
-    if not hasattr(jax, "device_put_replicated"):
-        def device_put_replicated(x, devices):
-            return jax.tree_util.tree_map(
-                lambda a: jax.device_put(jnp.stack([jnp.asarray(a)] * len(devices)), devices[0]), x)
-        jax.device_put_replicated = device_put_replicated
+    from envs_mjx.brax_env import patch_brax_trainers
+    patch_brax_trainers()
 
 
 def run_brax(env_name="hopper", num_envs=16, updates=16, steps=8000, epochs=4, seed=0) -> dict:
