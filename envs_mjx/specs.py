@@ -84,8 +84,8 @@ INVENTORY = TaskSpec(
     eval_mu=(-0.5, -0.25, 0.0, 0.25, 0.5), eval_sigma=(0.0, 0.25, 0.5, 1.0),
     context=ContextSpec(idx=(-3, -2, -1), low=(0.0,) * 3, high=(DEFAULT_CAP,) * 3, perturb=(2,)),
     # rewards / price (60): the learner sees the normalised units, in which the entropy bonus at
-    # alpha ~ 1 is not dwarfed (docs/results.md, "The entropy temperature runs away")
+    # alpha ~ 1 is not dwarfed (docs/results/inventory.md, "The entropy temperature runs away")
     reward_scale=1.0 / 60.0,
     # the stock is unbounded (random orders pile it up to ~200 average days): raw, it pins the actor's
-    # log-std at its floor (docs/results.md, "The actor's log-std saturates")
+    # log-std at its floor (docs/results/inventory.md, "The actor's log-std saturates")
     obs_transform="symlog")

@@ -38,6 +38,7 @@ import jax
 import numpy as np
 
 from rsjax import io
+from rsjax.monitor import bar, say
 from rsjax.rollout import rollout
 
 
@@ -99,6 +100,7 @@ def attack(env, policy_fn, params, eps_values, search: Search = Search(), log=pr
     rand_x = np.random.default_rng(search.seed + 2).uniform(-1.0, 1.0, (search.random, T)).astype(np.float32)
     tol = search.tol * abs(nominal) + 1e-6
     out, t0 = [], time.time()
+    pbar = bar(len(eps_values) * search.iterations, "attack", log, unit="iter")
     for n_eps, eps in enumerate(eps_values):
         eps = float(eps)
         if eps < 0 or not math.isfinite(eps):
@@ -122,17 +124,23 @@ def attack(env, policy_fn, params, eps_values, search: Search = Search(), log=pr
             stale = 0 if best < worst - tol else stale + 1
             if best < worst:
                 worst, worst_x = best, x[order[0]]
+            if pbar is not None:
+                pbar.update(1)
             if stale >= search.patience:
                 break
+        if pbar is not None:
+            pbar.update(search.iterations - len(history))       # the iterations this eps did not need
         el = time.time() - t0
         eta = el / (n_eps + 1) * (len(eps_values) - n_eps - 1)
-        log(f"[attack] eps {eps:g}: worst {worst:.1f} | random {rnd.mean():.1f} | nominal {nominal:.1f} "
+        say(pbar, log, f"[attack] eps {eps:g}: worst {worst:.1f} | random {rnd.mean():.1f} | nominal {nominal:.1f} "
             f"({len(history)} iterations x {N} candidates x {search.seeds} episodes) | {el:.0f}s elapsed, "
             f"ETA {eta:.0f}s")
         out.append(dict(eps=eps, worst=worst, nominal=nominal, random_mean=float(rnd.mean()),
                         random_std=float(rnd.std()), random_min=float(rnd.min()), best_per_iteration=history, iterations=len(history),
                         evaluated_sequences=len(history) * N + 1, episodes=(len(history) * N + 1) * search.seeds,
                         worst_segments=(eps * np.asarray(worst_x, np.float64)).tolist()))
+    if pbar is not None:
+        pbar.close()
     return out
 
 

@@ -21,6 +21,23 @@ def interactive(log) -> bool:
     return log is print and sys.stderr.isatty()
 
 
+def bar(total: int, desc: str, log=print, unit: str = "it"):
+    """A tqdm bar of ``total`` on a terminal (``interactive(log)``), else None: the caller then
+    prints its own plain lines (sweeps, attack searches, grid evaluations)."""
+    if not interactive(log):
+        return None
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc=desc, unit=unit, dynamic_ncols=True, file=sys.stderr)
+
+
+def say(pbar, log, text: str):
+    """``text`` above ``pbar``, or through ``log`` when there is no bar."""
+    if pbar is not None:
+        pbar.write(text, file=sys.stdout)
+    else:
+        log(text)
+
+
 def events(log_dir: str, purge_step=None):
     """A TensorBoard writer whose events go to ``log_dir`` (flushed every 10 s and on close)."""
     from tensorboardX import SummaryWriter

@@ -27,7 +27,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from rsjax import io
 from rsjax.config import STATIC_FIELDS, TUNABLE_FIELDS, Config, stack, to_dict, validate
-from rsjax.monitor import events, write_scalars
+from rsjax.monitor import bar, events, write_scalars
 from rsjax.train import make_train
 
 
@@ -102,6 +102,7 @@ def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None
         log(f"[sweep] {n_runs} runs (+{pad} padding) sharded over {n_dev} devices")
     writers = [events(os.path.join(out_dir, "tb", name)) for name in member_names(configs, seeds)] \
         if out_dir and jax.process_index() == 0 else []
+    pbar = None if quiet else bar(base.num_chunks, f"sweep {n_runs} runs", log, unit="chunk")
     for i in range(base.num_chunks):
         ts, m = chunk(ts, batched)
         m = jax.tree_util.tree_map(lambda x: np.asarray(x)[:n_runs], _gather(m))
@@ -110,13 +111,19 @@ def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None
             write_scalars(w, int(m["env_steps"][j]), {k: float(v[j]) for k, v in m.items()})
         if on_chunk is not None:
             on_chunk(i, ts, n_runs)
-        if not quiet:
+        ret = np.asarray(m["episode_return"])
+        if pbar is not None:
+            pbar.set_postfix_str(f"return mean {np.nanmean(ret):.2f} min {np.nanmin(ret):.2f} "
+                                 f"max {np.nanmax(ret):.2f}", refresh=False)
+            pbar.update(1)
+        elif not quiet:
             el = time.time() - t0
             eta = el / (i + 1) * (base.num_chunks - i - 1)
-            ret = np.asarray(m["episode_return"])
             log(f"[sweep {len(configs)} runs] chunk {i + 1}/{base.num_chunks} | {el:.0f}s elapsed, "
                 f"ETA {eta:.0f}s | return mean {np.nanmean(ret):.2f} min {np.nanmin(ret):.2f} "
                 f"max {np.nanmax(ret):.2f}")
+    if pbar is not None:
+        pbar.close()
     for w in writers:
         w.close()
     metrics = {k: np.stack([h[k] for h in hist]) for k in hist[0]} if hist else {}

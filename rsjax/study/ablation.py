@@ -2,7 +2,7 @@
 robustness piece of RS-SAC with that noise clip (``c{C}/seed{S}.json``, resumable, skipped once finished);
 ``summarise_ablation`` scores each by its grid average and writes ablation_c.csv/.json/.png, with the grid
 averages of a robustness study of the same task, grid and budget drawn beside them (``reference``: the paper's
-Fig 11 compares small c with SAC; docs/results.md, Ablation-c)."""
+Fig 11 compares small c with SAC; docs/results/ablation_c.md)."""
 from __future__ import annotations
 
 import os

@@ -1,5 +1,5 @@
 """Robustness against budget: one long run per (algorithm, seed), its (mu, sigma) grid evaluated at
-milestones along the way (docs/results.md, "The paper's budget").
+milestones along the way (docs/results/budget.md).
 
 Each run trains to its ``total_steps`` (``--paper``: 1M) in ``WORK/ALGO_seedS`` (``rsjax.run``:
 resumable bit for bit). When it passes a milestone of M env steps, the policies of the last

@@ -172,7 +172,15 @@ def score_fn(env, nets, mus, sigmas, episodes, eval_seed):
     one = jax.jit(lambda p: evaluate_grid(env, nets, p, jax.random.PRNGKey(eval_seed), mus, sigmas, episodes))
 
     def score(stacked_actor):
+        from rsjax.monitor import bar
         n = jax.tree_util.tree_leaves(stacked_actor)[0].shape[0]
-        return np.stack([np.asarray(one(jax.tree_util.tree_map(lambda x: x[i], stacked_actor)))
-                         for i in range(n)])
+        pbar = bar(n, f"grid {len(mus)}x{len(sigmas)}x{episodes}", unit="policy")     # None off a terminal
+        out = []
+        for i in range(n):
+            out.append(np.asarray(one(jax.tree_util.tree_map(lambda x: x[i], stacked_actor))))
+            if pbar is not None:
+                pbar.update(1)
+        if pbar is not None:
+            pbar.close()
+        return np.stack(out)
     return score
