@@ -39,6 +39,31 @@ class CheckpointError(RuntimeError):
     """A checkpoint that is missing, corrupt, or from another configuration."""
 
 
+class DiskFull(OSError):
+    """A write failed for want of space; what was written before it is intact (docs/reliability.md)."""
+
+
+def is_disk_full(e: BaseException) -> bool:
+    """Whether ``e`` (or what it wraps: orbax and TensorStore re-raise) is a "no space left" error."""
+    import errno
+    while e is not None:
+        if getattr(e, "errno", None) == errno.ENOSPC or "No space left on device" in str(e):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
+
+
+def disk_full(path: str, what: str, after: str) -> DiskFull:
+    """The one-line error for a write of ``path`` that found the disk full."""
+    import errno
+    import shutil
+    try:
+        free = f"{shutil.disk_usage(os.path.dirname(os.path.abspath(path)) or '.').free / 2**20:.0f} MiB free"
+    except OSError:
+        free = "free space unknown"
+    return DiskFull(errno.ENOSPC, f"no space left on device writing {what} {path} ({free}); {after}")
+
+
 class _Unreadable(Exception):
     """One checkpoint step cannot be used (the message says why); an older one may be."""
 
@@ -70,7 +95,7 @@ def _quiet_orbax():
         logging.getLogger("absl").setLevel(level)
 
 
-def _manager(directory: str, max_to_keep: int = 2):
+def _manager(directory: str, max_to_keep=None):
     import orbax.checkpoint as ocp
     opts = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True,
                                         enable_async_checkpointing=False)
@@ -106,9 +131,32 @@ def _files(step_dir: str):
                 yield os.path.relpath(p, step_dir), p
 
 
+KEEP = 2        # sealed checkpoints kept; older ones are removed only after a newer one is sealed
+
+
 def save(directory: str, step: int, state, cfg: Config, seed: int) -> None:
     """Write checkpoint ``step`` (the chunk count); the manifest last, so it exists only when
-    everything before it was written."""
+    everything before it was written. Older checkpoints are removed (all but the newest ``KEEP``)
+    only after this one is sealed. A full disk raises ``DiskFull`` naming the checkpoint and the free
+    space, with the unsealed directory removed and every older checkpoint intact."""
+    import shutil
+
+    step_dir = os.path.join(directory, str(step))
+    try:
+        _save(directory, step, state, cfg, seed)
+    except Exception as e:
+        if not is_disk_full(e):
+            raise
+        shutil.rmtree(step_dir, ignore_errors=True)
+        last = latest_step(directory)
+        raise disk_full(step_dir, "checkpoint", "the last checkpoint " + (
+            f"{os.path.join(directory, str(last))} is intact: free space, then resume" if last is not None
+            else "was never written: free space and start again")) from None
+    for old in steps(directory)[:-KEEP]:
+        shutil.rmtree(os.path.join(directory, str(old)), ignore_errors=True)
+
+
+def _save(directory: str, step: int, state, cfg: Config, seed: int) -> None:
     import shutil
 
     import orbax.checkpoint as ocp

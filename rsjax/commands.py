@@ -72,7 +72,7 @@ def train(argv=None, prog: str = "python train.py"):
     except Interrupted as e:
         print(f"{e}; resume with: {prog} --resume {shlex.quote(out)}", file=sys.stderr)
         sys.exit(128 + e.signum)
-    except (ValueError, checkpoint.CheckpointError, TrainingDiverged, Locked) as e:
+    except (ValueError, checkpoint.CheckpointError, checkpoint.DiskFull, TrainingDiverged, Locked) as e:
         sys.exit(f"error: {e}")
 
 

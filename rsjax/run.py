@@ -241,8 +241,16 @@ def _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, chec
             else:
                 sps = (m["env_steps"] - steps_at_loop) / max(now - t_loop, 1e-9)
             m["steps_per_s"] = sps
-            with open(metrics_path, "a") as f:
-                f.write(io.dumps_line(m) + "\n")
+            try:
+                with open(metrics_path, "a") as f:
+                    f.write(io.dumps_line(m) + "\n")
+            except OSError as e:
+                if not checkpoint.is_disk_full(e):
+                    raise
+                last = checkpoint.latest_step(ckpt_dir)
+                raise checkpoint.disk_full(metrics_path, "the metrics", "the last checkpoint " + (
+                    f"{ckpt_dir}/{last} is intact: free space, then resume" if last is not None
+                    else "was never written")) from None
             rows.append(m)
             if on_chunk is not None:
                 on_chunk(i, ts)

@@ -237,3 +237,50 @@ def test_fingerprint_is_stable_across_fields_added_later():
     assert fingerprint(make_config(env="hopper_acc", algo="rs_sac", **old), 3) == "960160f8e6d45008"
     assert fingerprint(make_config(env="point_acc", algo="sac", actor_critic="previous", **old), 0) \
         != "9899cfc6baeec44d"
+
+
+@pytest.mark.parametrize("where", ["checkpoint", "metrics"])
+def test_a_full_disk_says_one_line_keeps_the_last_checkpoint_and_resumes_exactly(reference, tmp_path, monkeypatch,
+                                                                                where):
+    """ENOSPC while sealing the second checkpoint (chunk 8) or appending a metrics line (chunk 10): a
+    DiskFull naming the file, the free space and the last intact checkpoint; nothing older removed;
+    once space is back (the patch undone) the resume equals the uninterrupted run."""
+    import errno
+    out = str(tmp_path / "run")
+    calls = {"n": 0}
+    if where == "checkpoint":
+        real = checkpoint.write_manifest
+
+        def full(step_dir, step, env_steps):
+            if step == 8:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return real(step_dir, step, env_steps)
+        monkeypatch.setattr(checkpoint, "write_manifest", full)
+    else:
+        from rsjax import io
+        real = io.dumps_line
+
+        def full(obj):
+            calls["n"] += 1
+            if calls["n"] == 10:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return real(obj)
+        monkeypatch.setattr(io, "dumps_line", full)
+    with pytest.raises(checkpoint.DiskFull) as e:
+        run(make_config(**KW), out, seed=3, quiet=True, checkpoint_every=4)
+    msg = str(e.value)
+    ckpt = os.path.join(out, "checkpoints")
+    target = os.path.join(ckpt, "8") if where == "checkpoint" else os.path.join(out, "metrics.jsonl")
+    assert f"no space left on device writing {'checkpoint' if where == 'checkpoint' else 'the metrics'} {target}" in msg
+    last = 4 if where == "checkpoint" else 8
+    assert " MiB free); " in msg and msg.endswith(f"the last checkpoint {ckpt}/{last} is intact: free space, then resume")
+    assert checkpoint.steps(ckpt) == ([4] if where == "checkpoint" else [4, 8])
+    assert os.path.exists(os.path.join(ckpt, "8")) == (where == "metrics")     # the unsealed one is removed
+    monkeypatch.undo()
+    _resume_equals_reference(out, reference, f"resumed {out} at env step")
+
+
+def test_old_checkpoints_go_only_after_a_newer_one_is_sealed(reference, tmp_path):
+    out = str(tmp_path / "run")
+    shutil.copytree(reference, out)
+    assert checkpoint.steps(os.path.join(out, "checkpoints")) == [12, 16]      # the newest two of 4, 8, 12, 16
