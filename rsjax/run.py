@@ -33,6 +33,7 @@ import jax
 from rsjax import checkpoint, io, plots
 from rsjax.lock import writer_lock
 from rsjax.monitor import Monitor
+from rsjax.watchdog import Watchdog
 from rsjax.config import STATIC_FIELDS, Config, from_dict, resolve, to_dict, validate
 from rsjax.hardware import auto_target_dtype
 from rsjax.train import Trainer, make_train
@@ -156,21 +157,23 @@ def _stop_on_signals():
 
 def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
         checkpoint_every: int = 5, stop_after_chunks: int | None = None,
-        log=print, quiet: bool = False, on_chunk=None) -> dict:
+        log=print, quiet: bool = False, on_chunk=None, stall=(20.0, 300.0)) -> dict:
     """Train ``cfg`` into ``out_dir``; returns {"state", "metrics" (list of dicts), "out_dir"}.
 
     ``stop_after_chunks`` stops early after that many chunks in this call (as an
     interruption would; the state is checkpointed), for tests and time-boxed jobs.
+    ``stall`` = (factor, floor seconds): a chunk still running after max(factor x the median chunk,
+    floor) ends the process with one line (``rsjax.watchdog``, exit status 3).
     ``on_chunk(i, state)``, if given, is called on the host after chunk i (from 0)
     and before its checkpoint, e.g. to keep policy snapshots. Raises ``Interrupted``
     after a checkpoint when SIGINT/SIGTERM arrived, ``rsjax.lock.Locked`` (naming the holder) when
     another process writes ``out_dir``.
     """
     with writer_lock(os.path.join(out_dir, ".lock"), f"the run {out_dir}", log):
-        return _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, quiet, on_chunk)
+        return _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, quiet, on_chunk, stall)
 
 
-def _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, quiet, on_chunk) -> dict:
+def _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, quiet, on_chunk, stall) -> dict:
     cfg = resolve(cfg)               # config.json and the checkpoints record the resolved target dtype
     say = (lambda *_: None) if quiet else log
     os.makedirs(out_dir, exist_ok=True)
@@ -211,7 +214,7 @@ def _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, q
                   purge_step=steps_now + 1 if resume else None)
     try:
         ts, rows = _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, checkpoint_every,
-                         on_chunk, mon, t0)
+                         on_chunk, mon, t0, stall)
     finally:
         mon.close()
     if rows:
@@ -220,7 +223,8 @@ def _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, q
     return {"state": ts, "metrics": rows, "out_dir": out_dir}
 
 
-def _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, checkpoint_every, on_chunk, mon, t0):
+def _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, checkpoint_every, on_chunk, mon, t0,
+          stall):
     """The chunks of ``run`` from ``start``: metrics, checks, progress, checkpoints, signals."""
     ckpt_dir = os.path.join(out_dir, "checkpoints")
     metrics_path = os.path.join(out_dir, "metrics.jsonl")
@@ -228,12 +232,20 @@ def _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, chec
     done_here = 0
     t_loop = time.time()
     steps_at_loop = None
-    with _stop_on_signals() as flag:
+    durations = []
+    last = lambda: (f"{ckpt_dir}/{checkpoint.latest_step(ckpt_dir)}"                # noqa: E731
+                    if checkpoint.latest_step(ckpt_dir) is not None else "none yet")
+    with _stop_on_signals() as flag, contextlib.closing(Watchdog(last, *stall)) as dog:
         for i in range(start, cfg.num_chunks):
             t_c = time.time()
+            if durations:                  # from the third chunk of a process on: the first compiles
+                dog.arm(f"training chunk {i + 1} of {out_dir}", sorted(durations)[len(durations) // 2])
             ts, m = chunk_fn(ts)
             m = {k: float(v) for k, v in jax.device_get(m).items()}
+            dog.disarm()
             now = time.time()
+            if i > start:                  # (the first chunk's time is mostly its compile)
+                durations.append(now - t_c)
             m.update(chunk=i + 1, wall_s=now - t0, chunk_s=now - t_c)
             if steps_at_loop is None:            # first chunk includes compile time
                 steps_at_loop, t_loop = m["env_steps"], now

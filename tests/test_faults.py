@@ -284,3 +284,29 @@ def test_old_checkpoints_go_only_after_a_newer_one_is_sealed(reference, tmp_path
     out = str(tmp_path / "run")
     shutil.copytree(reference, out)
     assert checkpoint.steps(os.path.join(out, "checkpoints")) == [12, 16]      # the newest two of 4, 8, 12, 16
+
+
+def test_a_stalled_chunk_ends_the_run_with_one_line_naming_it(tmp_path):
+    """A chunk that never returns (the third: a sleep standing in for a stalled XLA call): the
+    watchdog ends the process within its limit, exit status 3, naming the chunk and the last checkpoint."""
+    out = str(tmp_path / "run")
+    code = ("import time\nimport rsjax.run as R\nfrom rsjax.config import make_config\n"
+            "orig = R.programs\n"
+            "def programs(cfg):\n"
+            "    t, i, c = orig(cfg); n = [0]\n"
+            "    def chunk(ts, cfg2):\n"
+            "        n[0] += 1\n"
+            "        if n[0] == 4:\n"
+            "            time.sleep(300)\n"
+            "        return c(ts, cfg2)\n"
+            "    return t, i, chunk\n"
+            "R.programs = programs\n"
+            f"R.run(make_config(**{KW!r}), {out!r}, seed=3, quiet=True, checkpoint_every=2, stall=(5.0, 3.0))\n")
+    t0 = time.time()
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=240)
+    assert r.returncode == 3, r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"error: training chunk 4 of {out} stalled: no progress for ") and line.endswith(
+        f"the last checkpoint is {out}/checkpoints/2; exiting"), line
+    assert time.time() - t0 < 200
+    assert checkpoint.steps(os.path.join(out, "checkpoints")) == [2]
