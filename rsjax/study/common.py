@@ -161,26 +161,38 @@ def differing_fields(recorded: dict, now: dict):
     return [k for k in now if k in recorded and k not in inert and recorded[k] != now[k]]
 
 
-def score_fn(env, nets, mus, sigmas, episodes, eval_seed):
+def score_fn(env, nets, mus, sigmas, episodes, eval_seed, stall=(20.0, 600.0)):
     """``score(stacked_actor (policies, ...)) -> returns (policies, mu, sigma, episodes)``.
 
     One policy's grid is one jitted call (compiled once), the policies a host loop:
     a single vmapped call over 4 policies x 30 cells x 8 episodes of HalfCheetah-acc
     (960 MJX episodes) stalled on this CPU with every XLA thread asleep (jax 0.10,
-    2 cores), while 240 at a time ran; the loop also bounds memory.
+    2 cores), while 240 at a time ran; the loop also bounds memory. From the second policy on each
+    call is watched (``rsjax.watchdog``, ``stall`` = (factor, floor seconds) over the median call
+    so far): a stalled call ends the process with one line naming it, exit status 3.
     """
     one = jax.jit(lambda p: evaluate_grid(env, nets, p, jax.random.PRNGKey(eval_seed), mus, sigmas, episodes))
 
     def score(stacked_actor):
         from rsjax.monitor import bar
+        from rsjax.watchdog import Watchdog
         n = jax.tree_util.tree_leaves(stacked_actor)[0].shape[0]
         pbar = bar(n, f"grid {len(mus)}x{len(sigmas)}x{episodes}", unit="policy")     # None off a terminal
-        out = []
-        for i in range(n):
-            out.append(np.asarray(one(jax.tree_util.tree_map(lambda x: x[i], stacked_actor))))
+        out, took = [], []
+        dog = Watchdog(lambda: "unchanged (evaluation writes none)", *stall)
+        try:
+            for i in range(n):
+                if took:                      # the first call compiles: not watched
+                    dog.arm(f"the grid evaluation of policy {i + 1}/{n}", sorted(took)[len(took) // 2])
+                t = time.time()
+                out.append(np.asarray(one(jax.tree_util.tree_map(lambda x: x[i], stacked_actor))))
+                dog.disarm()
+                took.append(time.time() - t)      # (the first includes its compile: a looser bound)
+                if pbar is not None:
+                    pbar.update(1)
+        finally:
+            dog.close()
             if pbar is not None:
-                pbar.update(1)
-        if pbar is not None:
-            pbar.close()
+                pbar.close()
         return np.stack(out)
     return score
