@@ -310,3 +310,41 @@ def test_a_stalled_chunk_ends_the_run_with_one_line_naming_it(tmp_path):
         f"the last checkpoint is {out}/checkpoints/2; exiting"), line
     assert time.time() - t0 < 200
     assert checkpoint.steps(os.path.join(out, "checkpoints")) == [2]
+
+
+@pytest.mark.slow
+def test_a_soak_of_random_interruptions_ends_bit_equal(tmp_path):
+    """Up to 20 interruptions at random times (kill -9, SIGTERM, SIGINT; some during a save, since
+    every chunk saves here), each followed by a resume, within about 4 minutes; the run that finally
+    completes equals the uninterrupted one bit for bit."""
+    import random
+    rng = random.Random(int(os.environ.get("RSJAX_SOAK_SEED", "1234")))
+    steps = 12500                                     # 48 chunks: long enough for many interruptions
+    ref = str(tmp_path / "ref")
+    run(make_config(**dict(KW, total_steps=steps)), ref, seed=3, quiet=True, checkpoint_every=8)
+    out = str(tmp_path / "run")
+    args = [*ARGS[:ARGS.index("--steps") + 1], str(steps), *ARGS[ARGS.index("--steps") + 2:-1], "1"]
+    t_end, kinds, started = time.time() + 240, [], False
+    while time.time() < t_end and len(kinds) < 20:
+        cmd = [sys.executable, "train.py", *(["--resume", out] if started else args + ["--out", out])]
+        p = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        chunks, seen = rng.choice([0, 1, 1, 2]), 0     # chunk lines to let pass: 0 interrupts the start-up
+        while seen < chunks:
+            line = p.stdout.readline()
+            if not line:
+                break
+            seen += "] step " in line
+        time.sleep(rng.uniform(0.0, 0.4))             # somewhere in the next chunk or its save
+        if p.poll() is not None:                      # finished before the interruption
+            assert p.returncode == 0
+            break
+        sig = rng.choice([signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
+        p.send_signal(sig)
+        p.wait(timeout=120)
+        kinds.append(sig.name)
+        started = started or checkpoint.latest_step(os.path.join(out, "checkpoints")) is not None
+    r = _cli("train.py", *(["--resume", out] if started else args + ["--out", out]))
+    assert r.returncode == 0, r.stderr
+    assert len(kinds) >= 10, kinds
+    assert leaves_equal(_final_state(out), _final_state(ref)), kinds
+    print(f"{len(kinds)} interruptions: {', '.join(kinds)}")
