@@ -53,14 +53,18 @@ def is_disk_full(e: BaseException) -> bool:
     return False
 
 
-def disk_full(path: str, what: str, after: str) -> DiskFull:
-    """The one-line error for a write of ``path`` that found the disk full."""
+def disk_full(path: str, what: str, directory: str) -> DiskFull:
+    """The one-line error for a write of ``path`` that found the disk full, naming the free space and
+    the last intact checkpoint in ``directory``."""
     import errno
     import shutil
     try:
         free = f"{shutil.disk_usage(os.path.dirname(os.path.abspath(path)) or '.').free / 2**20:.0f} MiB free"
     except OSError:
         free = "free space unknown"
+    last = latest_step(directory)
+    after = (f"the last checkpoint {os.path.join(directory, str(last))} is intact: free space, then resume"
+             if last is not None else "the last checkpoint was never written: free space and start again")
     return DiskFull(errno.ENOSPC, f"no space left on device writing {what} {path} ({free}); {after}")
 
 
@@ -148,10 +152,7 @@ def save(directory: str, step: int, state, cfg: Config, seed: int) -> None:
         if not is_disk_full(e):
             raise
         shutil.rmtree(step_dir, ignore_errors=True)
-        last = latest_step(directory)
-        raise disk_full(step_dir, "checkpoint", "the last checkpoint " + (
-            f"{os.path.join(directory, str(last))} is intact: free space, then resume" if last is not None
-            else "was never written: free space and start again")) from None
+        raise disk_full(step_dir, "checkpoint", directory) from None
     for old in steps(directory)[:-KEEP]:
         shutil.rmtree(os.path.join(directory, str(old)), ignore_errors=True)
 

@@ -259,10 +259,7 @@ def _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, chec
             except OSError as e:
                 if not checkpoint.is_disk_full(e):
                     raise
-                last = checkpoint.latest_step(ckpt_dir)
-                raise checkpoint.disk_full(metrics_path, "the metrics", "the last checkpoint " + (
-                    f"{ckpt_dir}/{last} is intact: free space, then resume" if last is not None
-                    else "was never written")) from None
+                raise checkpoint.disk_full(metrics_path, "the metrics", ckpt_dir) from None
             rows.append(m)
             if on_chunk is not None:
                 on_chunk(i, ts)
