@@ -85,13 +85,28 @@ def sweep(argv=None, prog: str = "python sweep.py"):
     add_config_flags(p, sweepable=SWEEPABLE)
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds (default 0)")
     p.add_argument("--out", default=None, help="output folder (default runs/sweep-ENV-ALGO)")
+    g = p.add_argument_group("several processes or hosts (rsjax.distributed; the same command on each)")
+    g.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="process 0's address, or 'auto' (SLURM, TPU pods); omit for one process")
+    g.add_argument("--num-processes", type=int, default=None, help="how many processes in all")
+    g.add_argument("--process-id", type=int, default=None, help="this process's index, 0 = coordinator")
     a = p.parse_args(argv)
 
+    from rsjax import distributed
+    try:
+        if a.coordinator:
+            distributed.initialize(a.coordinator, a.num_processes, a.process_id)
+        elif a.num_processes is not None or a.process_id is not None:
+            raise ValueError("--num-processes and --process-id need --coordinator HOST:PORT")
+    except ValueError as e:
+        sys.exit(f"error: {e}")
     from rsjax.utils import enable_compilation_cache
     enable_compilation_cache()
+    import jax
     from rsjax.config import make_config
     from rsjax.sweep import population, run_sweep
 
+    lead = jax.process_index() == 0                 # only process 0 prints and writes
     try:
         grid = {}
         for flag in SWEEPABLE:
@@ -103,13 +118,18 @@ def sweep(argv=None, prog: str = "python sweep.py"):
         base = make_config(**kw, **{k: v[0] for k, v in grid.items()})
         configs, seeds = population(base, grid, a.seeds)
         out = a.out or f"runs/sweep-{base.env}-{base.algo}"
-        print(f"{len(configs)} runs ({' x '.join(f'{len(v)} {k}' for k, v in grid.items()) or 'one setting'}"
-              f" x {len(a.seeds)} seeds) in one jit -> {out}")
-        res = run_sweep(configs, seeds, out_dir=out)
-        for r in res["rows"]:
-            print("  " + ", ".join(f"{k}={r[k]:g}" for k in list(grid) + ["seed"])
-                  + f": final return {r.get('final_return', float('nan')):.2f}")
-        print(f"wrote {out}/results.csv and results.json")
+        if lead:
+            print(f"{len(configs)} runs ({' x '.join(f'{len(v)} {k}' for k, v in grid.items()) or 'one setting'}"
+                  f" x {len(a.seeds)} seeds) in one jit -> {out}"
+                  + (f" ({jax.process_count()} processes)" if jax.process_count() > 1 else ""), flush=True)
+        res = run_sweep(configs, seeds, out_dir=out, quiet=not lead)
+        if lead:
+            for r in res["rows"]:
+                print("  " + ", ".join(f"{k}={r[k]:g}" for k in list(grid) + ["seed"])
+                      + f": final return {r.get('final_return', float('nan')):.2f}")
+            print(f"wrote {out}/results.csv and results.json")
+    except distributed.PeerLost as e:
+        distributed.exit_peer_lost(e)
     except ValueError as e:
         sys.exit(f"error: {e}")
 

@@ -25,10 +25,11 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from rsjax import io
+from rsjax import distributed, io
 from rsjax.config import STATIC_FIELDS, TUNABLE_FIELDS, Config, stack, to_dict, validate
 from rsjax.monitor import bar, events, write_scalars
 from rsjax.train import make_train
+from rsjax.watchdog import Watchdog
 
 
 def population(base: Config, grid: dict, seeds):
@@ -80,10 +81,28 @@ def _gather(tree):
     return jax.device_get(tree)
 
 
-def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None, on_chunk=None):
-    """Train every member in one vmapped jit, sharded over ``devices`` (default all);
-    returns {"state", "metrics" (chunks, members), "rows"}. ``on_chunk(i, state, n_runs)``,
-    if given, is called on the host after chunk i (e.g. to keep policy snapshots)."""
+def _chunk_and_gather(chunk, ts, batched, i, n_runs):
+    try:
+        ts, m = chunk(ts, batched)
+        return ts, jax.tree_util.tree_map(lambda x: np.asarray(x)[:n_runs], _gather(m))
+    except Exception as e:      # noqa: BLE001 -- only a lost peer is translated; the rest re-raised
+        if distributed.is_peer_failure(e):
+            first = str(e).strip().splitlines()[0][:300]
+            raise distributed.PeerLost(
+                f"sweep {distributed.where()}: lost contact with the other processes in chunk {i + 1} "
+                f"({first}); another process died or was stopped; nothing of this sweep was written: "
+                "start every process again") from e
+        raise
+
+
+def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None, on_chunk=None,
+              stall=(20.0, 300.0)):
+    """Train every member in one vmapped jit, sharded over ``devices`` (default all, of every
+    process); returns {"state", "metrics" (chunks, members), "rows"}. ``on_chunk(i, state, n_runs)``,
+    if given, is called on the host after chunk i (e.g. to keep policy snapshots). Only process 0
+    writes ``out_dir``. A chunk running past max(stall[0] x the median chunk, stall[1]) seconds
+    ends the process with one line (``rsjax.watchdog``); a peer process lost raises
+    ``rsjax.distributed.PeerLost``."""
     base = configs[0]
     mesh = run_mesh(devices)
     n_dev, n_runs = mesh.devices.size, len(configs)
@@ -100,12 +119,21 @@ def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None
     hist = []
     if not quiet and n_dev > 1:
         log(f"[sweep] {n_runs} runs (+{pad} padding) sharded over {n_dev} devices")
+    writes = bool(out_dir) and jax.process_index() == 0
     writers = [events(os.path.join(out_dir, "tb", name)) for name in member_names(configs, seeds)] \
-        if out_dir and jax.process_index() == 0 else []
+        if writes else []
     pbar = None if quiet else bar(base.num_chunks, f"sweep {n_runs} runs", log, unit="chunk")
+    dog, took = Watchdog(lambda: "none (a sweep keeps no checkpoints)", *stall), []
     for i in range(base.num_chunks):
-        ts, m = chunk(ts, batched)
-        m = jax.tree_util.tree_map(lambda x: np.asarray(x)[:n_runs], _gather(m))
+        if took:
+            dog.arm(f"sweep chunk {i + 1}/{base.num_chunks}", float(np.median(took)))
+        tc = time.time()
+        try:
+            ts, m = _chunk_and_gather(chunk, ts, batched, i, n_runs)
+        finally:
+            dog.disarm()
+        if i:                                   # the first chunk compiles
+            took.append(time.time() - tc)
         hist.append(m)
         for j, w in enumerate(writers):
             write_scalars(w, int(m["env_steps"][j]), {k: float(v[j]) for k, v in m.items()})
@@ -122,6 +150,7 @@ def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None
             log(f"[sweep {len(configs)} runs] chunk {i + 1}/{base.num_chunks} | {el:.0f}s elapsed, "
                 f"ETA {eta:.0f}s | return mean {np.nanmean(ret):.2f} min {np.nanmin(ret):.2f} "
                 f"max {np.nanmax(ret):.2f}")
+    dog.close()
     if pbar is not None:
         pbar.close()
     for w in writers:
@@ -138,7 +167,7 @@ def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None
                        final_critic_loss=float(metrics["critic_loss"][-1, j]),
                        final_alpha=float(metrics["alpha"][-1, j]))
         rows.append(row)
-    if out_dir:
+    if writes:
         write(out_dir, rows, metrics, base)
     state = jax.tree_util.tree_map(lambda x: x[:n_runs], ts) if pad else ts
     return {"state": state, "metrics": metrics, "rows": rows, "devices": n_dev}

@@ -351,3 +351,23 @@ def test_a_soak_of_random_interruptions_ends_bit_equal(tmp_path):
     # (with seed 1234, after 7 interruptions a freshly started resume exits 0 within 0.4 s and prints
     # nothing; not understood yet: the final state is still exact; docs/reliability.md)
     assert len(kinds) >= 3, (kinds, ended)
+
+
+def test_a_stalled_sweep_chunk_ends_with_one_line(tmp_path):
+    """The sweep's chunks have the same watchdog: the fourth sleeps past its limit -> exit status 3."""
+    code = ("import time\nimport rsjax.sweep as S\nfrom rsjax.config import make_config\n"
+            "orig = S._chunk_and_gather\n"
+            "def slow(chunk, ts, batched, i, n):\n"
+            "    if i == 3:\n"
+            "        time.sleep(300)\n"
+            "    return orig(chunk, ts, batched, i, n)\n"
+            "S._chunk_and_gather = slow\n"
+            f"cfgs, seeds = S.population(make_config(**{KW!r}), {{'beta': [0.0, 0.3]}}, [0])\n"
+            "S.run_sweep(cfgs, seeds, quiet=True, stall=(5.0, 3.0))\n")
+    t0 = time.time()
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=240)
+    assert r.returncode == 3, r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert line.startswith("error: sweep chunk 4/") and " stalled: no progress for " in line and line.endswith(
+        "the last checkpoint is none (a sweep keeps no checkpoints); exiting"), line
+    assert time.time() - t0 < 200

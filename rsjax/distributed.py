@@ -1,0 +1,69 @@
+"""One sweep over several processes or hosts (README, "Across devices and hosts").
+
+``initialize(coordinator, num_processes, process_id)`` starts JAX's distributed runtime before
+anything touches a backend: process 0 hosts the coordinator at ``coordinator`` (``HOST:PORT``),
+every process contributes its local devices to one global device list, and ``rsjax.sweep``
+shards the population over all of them unchanged. On CPUs the cross-process collectives
+(the metrics gathered after each chunk) go over gloo (TCP). ``coordinator="auto"`` leaves the
+addresses to JAX's cluster detection (SLURM, TPU pods, ...).
+
+A lost peer: when a process dies, the next gather of the others fails (gloo: "Connection closed
+by peer") and ``run_sweep`` raises ``PeerLost``; the command line prints one line and ends the
+process with ``os._exit(PEER_LOST_EXIT)``, skipping JAX's shutdown barrier (which would wait for
+the dead peer and then abort with a C++ stack trace). A peer that stops without dying (hung,
+SIGSTOP) stops sending heartbeats: after ``heartbeat_s`` seconds JAX itself terminates the
+others with its "another task died" message. Tested by ``tests/test_distributed.py``.
+"""
+from __future__ import annotations
+
+import os
+import sys
+
+import jax
+
+PEER_LOST_EXIT = 4
+
+
+class PeerLost(RuntimeError):
+    """Another process of a multi-process sweep stopped answering."""
+
+
+def initialize(coordinator: str, num_processes: int | None = None, process_id: int | None = None,
+               heartbeat_s: int = 60, init_timeout_s: int = 300):
+    """Join (or, as process 0, host) the distributed runtime; call before any JAX computation."""
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    if coordinator == "auto":
+        jax.distributed.initialize(heartbeat_timeout_seconds=heartbeat_s,
+                                   initialization_timeout=init_timeout_s)
+        return
+    host, _, port = coordinator.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"--coordinator must be HOST:PORT (or auto), got {coordinator!r}")
+    if num_processes is None or process_id is None:
+        raise ValueError("--coordinator needs --num-processes and --process-id")
+    if num_processes < 1 or not 0 <= process_id < num_processes:
+        raise ValueError(f"--process-id must be in [0, {num_processes}) and --num-processes >= 1, "
+                         f"got {process_id} of {num_processes}")
+    jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
+                               process_id=process_id, heartbeat_timeout_seconds=heartbeat_s,
+                               initialization_timeout=init_timeout_s)
+
+
+def is_peer_failure(exc: BaseException) -> bool:
+    """Whether an exception from a cross-process call means a peer is gone."""
+    text = str(exc)
+    return jax.process_count() > 1 and any(s in text for s in (
+        "Gloo", "gloo", "Connection closed by peer", "Connection reset", "heartbeat", "UNAVAILABLE"))
+
+
+def exit_peer_lost(exc: PeerLost):
+    """Print the one line and end the process now (no shutdown barrier: the peer is gone)."""
+    sys.stdout.flush()
+    sys.stderr.write(f"error: {exc}\n")
+    sys.stderr.flush()
+    os._exit(PEER_LOST_EXIT)
+
+
+def where() -> str:
+    """``process I of N`` (for messages)."""
+    return f"process {jax.process_index()} of {jax.process_count()}"
