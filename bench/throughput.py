@@ -2,6 +2,7 @@
 
     python bench/throughput.py [--steps 1000] [--all] [--no-brax] [--no-sbx] [--updates-only] [--json PATH]
     python bench/throughput.py --brax-only --brax-rounds 3    # ours vs brax's trainer, alternating
+    python bench/throughput.py --physics                      # MJX against native MuJoCo physics
 
 In one command, one after the other on the same machine:
 
@@ -174,6 +175,49 @@ def run_brax(steps: int) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def physics_step_ms(env, steps: int = 2000, rounds: int = 3) -> float:
+    """ms per env step of the task's physics and rules alone: one env, ``step_autoreset`` under
+    uniform random actions in one jitted ``lax.scan`` (best of ``rounds``)."""
+    import jax
+
+    from envs_mjx.base import step_autoreset
+
+    def roll(s, key):
+        def f(s, k):
+            return step_autoreset(env, s, jax.random.uniform(k, (env.action_size,), minval=-1, maxval=1))[0], None
+        return jax.lax.scan(f, s, jax.random.split(key, steps))[0]
+    f = jax.jit(roll)
+    s = jax.block_until_ready(f(jax.jit(env.reset)(jax.random.PRNGKey(0), env.default_params), jax.random.PRNGKey(1)))
+    best = float("inf")
+    for r in range(rounds):
+        t = time.perf_counter()
+        s = jax.block_until_ready(f(s, jax.random.PRNGKey(2 + r)))
+        best = min(best, (time.perf_counter() - t) * 1e3 / steps)
+    return round(best, 4)
+
+
+def physics_options(env_name: str, steps: int, chunk_steps: int) -> dict:
+    """SAC's loop at the paper's setting with MJX and with native MuJoCo through a callback
+    (``envs_mjx.native``), and where a loop step's time goes: physics alone, the bare update."""
+    import envs_mjx
+    from envs_mjx.native import use_native_physics
+
+    env = envs_mjx.make(env_name)
+    kw = dict(PAPER, algo="sac", env=env_name)
+    out = {"bare_sac_update_ms": measure_update(kw)["bare_update_ms"]}
+    for physics in ("mjx", "native"):
+        if physics == "native":
+            use_native_physics(env.task.env)          # in place: the cached env steps natively from now on
+        loop = measure(kw, steps, chunk_steps)
+        out[physics] = {"physics_ms_per_env_step": physics_step_ms(env), "loop": loop,
+                        "loop_ms_per_env_step": round(1e3 / loop["env_steps_per_s"], 3)}
+        print(f"{physics:6s}: physics alone {out[physics]['physics_ms_per_env_step']:.3f} ms/env step | SAC loop "
+              f"{loop['env_steps_per_s']:.1f} env steps/s = {out[physics]['loop_ms_per_env_step']:.3f} ms/env step "
+              f"(bare update {out['bare_sac_update_ms']:.3f} ms)", flush=True)
+    out["native_loop_vs_mjx"] = round(out["native"]["loop"]["env_steps_per_s"] / out["mjx"]["loop"]["env_steps_per_s"], 3)
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--env", default="hopper_acc")
@@ -192,9 +236,23 @@ def main(argv=None):
                         "updates, no paper-setting variants, no SBX)")
     p.add_argument("--updates-only", action="store_true",
                    help="only the floor and the bare updates of SAC and RS-SAC (a minute or two)")
+    p.add_argument("--physics", action="store_true",
+                   help="only the physics options: SAC's loop at the paper's setting with MJX and with native "
+                        "MuJoCo (envs_mjx.native), and the physics alone (a few minutes)")
     p.add_argument("--json", default=os.path.join(HERE, "results", "throughput.json"))
     a = p.parse_args(argv)
     import jax
+
+    if a.physics:
+        from rsjax.hardware import describe
+        out = {"bench": "throughput --physics", "env": a.env, "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+               "machine": describe(), "load_average_1min": os.getloadavg()[0],
+               **physics_options(a.env, a.steps, a.chunk_steps)}
+        path = a.json.replace(".json", "_physics.json")
+        with open(path, "w") as f:
+            json.dump(out, f, indent=1)
+        print(f"native / mjx loop: {out['native_loop_vs_mjx']:.3f}x -> {path}")
+        return
 
     t_start = time.time()
     mm = matmul_floor()
