@@ -32,7 +32,7 @@ def main(argv=None):
     p.add_argument("--K", type=int, default=16)
     p.add_argument("--json", default=os.path.join(HERE, "results", "sweep.json"))
     a = p.parse_args(argv)
-    os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    # no JAX_PLATFORMS default: the same bench runs on a GPU (bench/gpu_check.sh)
     import jax
     import numpy as np
 
