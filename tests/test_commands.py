@@ -139,6 +139,20 @@ def test_a_second_writer_is_refused_naming_the_holder_and_a_dead_holder_is_taken
 
 
 @pytest.mark.slow
+@pytest.mark.slow
+def test_a_study_on_a_terminal_gets_a_bar_of_its_pieces(tmp_path):
+    out = str(tmp_path / "study")
+    args = [_rsjax(), "study", "robustness", *TINY, "--seeds", "0", "1", "--algos", "sac", "--episodes", "1",
+            "--eval-policies", "1", "--grid-mu", "0.0", "--grid-sigma", "0.2", "--out", out]
+    text, rc = _on_a_terminal(args, tmp_path)
+    assert rc == 0, text
+    frames = text.replace("\r", "\n").splitlines()
+    bars = [f for f in frames if "point_acc study: pieces" in f]
+    assert bars and "2/2" in bars[-1] and "0 found done" in bars[-1], text
+    assert not any(f.startswith("[point_acc study] 1/2 |") for f in frames)      # the bar, not the lines
+    assert any("[point_acc study] piece 2/2: sac seed 1" in f for f in frames)
+
+
 def test_two_study_processes_split_the_pieces_and_each_summary_has_all(tmp_path):
     out = str(tmp_path / "study")
     args = [_rsjax(), "study", "robustness", *TINY, "--seeds", "0", "1", "--algos", "sac", "rs_sac",

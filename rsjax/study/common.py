@@ -102,21 +102,36 @@ def run_pieces(pieces, *, force: bool, title: str, log=print, after=None):
         else:
             left.append((label, path, cfg, expect, make))
     from rsjax.lock import Locked, writer_lock
+    from rsjax.monitor import bar, say as say_above
     say = progress(title, log)
-    for n, (label, path, cfg, expect, make) in enumerate(left):
-        try:
-            with writer_lock(path[:-len(".json")] + ".lock", f"piece {label}", log):
-                if finished_piece(path, cfg, expect, force):
-                    log(f"[{title}] {label}: finished meanwhile by another process ({path}), not retrained")
-                    continue
-                log(f"[{title}] piece {n + 1}/{len(left)}: {label}")
-                make()
-        except Locked as e:
-            log(f"[{title}] {label}: skipped here, {e}")
-            continue
-        say(n + 1, len(left))
-        if after is not None:
-            after()
+    # the study as a whole: a bar of pieces on a terminal (each piece's own bars open below it),
+    # else the plain "[TITLE] i/n | elapsed, ETA" line after each piece
+    pbar = bar(len(left), f"{title}: pieces", log, unit="piece")
+    if pbar is not None:
+        pbar.set_postfix_str(f"{len(pieces) - len(left)} found done", refresh=True)
+    try:
+        for n, (label, path, cfg, expect, make) in enumerate(left):
+            try:
+                with writer_lock(path[:-len(".json")] + ".lock", f"piece {label}", log):
+                    if finished_piece(path, cfg, expect, force):
+                        say_above(pbar, log, f"[{title}] {label}: finished meanwhile by another process ({path}), "
+                                             "not retrained")
+                        continue
+                    say_above(pbar, log, f"[{title}] piece {n + 1}/{len(left)}: {label}")
+                    make()
+            except Locked as e:
+                say_above(pbar, log, f"[{title}] {label}: skipped here, {e}")
+                continue
+            finally:
+                if pbar is not None:
+                    pbar.update(1)
+            if pbar is None:
+                say(n + 1, len(left))
+            if after is not None:
+                after()
+    finally:
+        if pbar is not None:
+            pbar.close()
 
 
 def curve_of(rows):
