@@ -34,6 +34,8 @@ def _next_steps(out: str, prog: str) -> str:
 
 def train(argv=None, prog: str = "python train.py"):
     """Train one agent (``rsjax.run``): every config field is a flag (``--help``)."""
+    from rsjax.signals import catch_early
+    catch_early()                  # before JAX is imported: a signal during start-up is not lost
     from rsjax.cli import add_config_flags, config_kwargs
 
     p = argparse.ArgumentParser(prog=prog, description="Train SAC / RS-SAC on an rsjax task (one jit per chunk).")
@@ -169,6 +171,9 @@ def main(argv=None):
     if argv[0] == "--version":
         print(f"rsjax {version()}")
         return 0
+    if argv[0] in ("train", "study"):               # they train through rsjax.run: see rsjax.signals
+        from rsjax.signals import catch_early
+        catch_early()
     if argv[0] not in SUBCOMMANDS:
         sys.exit(f"error: unknown command {argv[0]!r}; one of {', '.join(SUBCOMMANDS)} (rsjax --help)")
     rc = SUBCOMMANDS[argv[0]][0](argv[1:], prog=f"rsjax {argv[0]}")

@@ -34,6 +34,7 @@ from rsjax import checkpoint, io, plots
 from rsjax.lock import writer_lock
 from rsjax.monitor import Monitor
 from rsjax.watchdog import Watchdog
+from rsjax.signals import stop_on_signals
 from rsjax.config import STATIC_FIELDS, Config, from_dict, resolve, to_dict, validate
 from rsjax.hardware import auto_target_dtype
 from rsjax.train import Trainer, make_train
@@ -131,30 +132,6 @@ def read_metrics(path: str, upto_chunk: int, log):
     return rows
 
 
-@contextlib.contextmanager
-def _stop_on_signals():
-    """While training: the first SIGINT/SIGTERM sets ``flag['signum']`` (the loop stops after the
-    running chunk); the handlers then revert to the default, so a second signal aborts at once."""
-    flag = {"signum": None}
-    previous = {}
-
-    def handler(signum, _frame):
-        flag["signum"] = signum
-        for s, h in previous.items():
-            signal.signal(s, h)
-
-    try:
-        for s in (signal.SIGINT, signal.SIGTERM):
-            previous[s] = signal.signal(s, handler)
-    except ValueError:            # not the main thread: no handlers, nothing to catch
-        previous.clear()
-    try:
-        yield flag
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
-
-
 def run(cfg: Config, out_dir: str, seed: int = 0, resume: bool = False,
         checkpoint_every: int = 5, stop_after_chunks: int | None = None,
         log=print, quiet: bool = False, on_chunk=None, stall=(20.0, 300.0)) -> dict:
@@ -235,7 +212,7 @@ def _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, chec
     durations = []
     last = lambda: (f"{ckpt_dir}/{checkpoint.latest_step(ckpt_dir)}"                # noqa: E731
                     if checkpoint.latest_step(ckpt_dir) is not None else "none yet")
-    with _stop_on_signals() as flag, contextlib.closing(Watchdog(last, *stall)) as dog:
+    with stop_on_signals() as flag, contextlib.closing(Watchdog(last, *stall)) as dog:
         for i in range(start, cfg.num_chunks):
             t_c = time.time()
             if durations:                  # from the third chunk of a process on: the first compiles

@@ -328,16 +328,20 @@ def test_a_soak_of_random_interruptions_ends_bit_equal(tmp_path):
     while time.time() < t_end and len(kinds) < 20:
         cmd = [sys.executable, "train.py", *(["--resume", out] if started else args + ["--out", out])]
         p = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-        chunks, seen = rng.choice([0, 1, 1, 2]), 0     # chunk lines to let pass: 0 interrupts the start-up
+        t_start = time.time()
+        chunks, seen, lines = rng.choice([0, 1, 1, 2]), 0, []   # chunk lines to let pass: 0 interrupts the start-up
         while seen < chunks:
             line = p.stdout.readline()
             if not line:
                 break
+            lines.append(line)
             seen += "] step " in line
         time.sleep(rng.uniform(0.0, 0.4))             # somewhere in the next chunk or its save
-        if p.poll() is not None:                      # finished before the interruption
+        if p.poll() is not None:                      # finished before the interruption (a chunk takes ~0.05 s)
             assert p.returncode == 0
-            ended = f"a process finished the run after {seen} chunk lines: {p.stdout.read()[-300:]!r}"
+            lines.append(p.stdout.read())
+            ended = (f"a process finished the run after {seen} chunk lines and {time.time() - t_start:.1f} s: "
+                     f"{''.join(lines)[-300:]!r}")
             break
         sig = rng.choice([signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
         p.send_signal(sig)
@@ -348,8 +352,6 @@ def test_a_soak_of_random_interruptions_ends_bit_equal(tmp_path):
     assert r.returncode == 0, r.stderr
     assert leaves_equal(_final_state(out), _final_state(ref)), kinds
     print(f"{len(kinds)} interruptions ({ended}): {', '.join(kinds)}")
-    # (with seed 1234, after 7 interruptions a freshly started resume exits 0 within 0.4 s and prints
-    # nothing; not understood yet: the final state is still exact; docs/reliability.md)
     assert len(kinds) >= 3, (kinds, ended)
 
 
@@ -371,3 +373,16 @@ def test_a_stalled_sweep_chunk_ends_with_one_line(tmp_path):
     assert line.startswith("error: sweep chunk 4/") and " stalled: no progress for " in line and line.endswith(
         "the last checkpoint is none (a sweep keeps no checkpoints); exiting"), line
     assert time.time() - t0 < 200
+
+
+def test_a_signal_during_start_up_is_not_lost(tmp_path):
+    """SIGINT 0.5 s after launch (imports: a KeyboardInterrupt there used to be swallowed by JAX's gc
+    callback and the run went on to its end): the run stops after its first chunk, exit 130."""
+    out = str(tmp_path / "run")
+    p = subprocess.Popen([sys.executable, "train.py", *ARGS, "--out", out], cwd=ROOT, env=_env(),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.5)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err[-2000:]
+    assert err.strip().splitlines()[-1].startswith("SIGINT: stopped at env step 750/4500, checkpoint saved in "), err

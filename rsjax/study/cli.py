@@ -12,6 +12,8 @@ from rsjax.study.robustness import ROBUSTNESS_ALGOS, robustness
 
 
 def main(argv=None):
+    from rsjax.signals import catch_early
+    catch_early()                  # before JAX is imported: a signal during start-up is not lost
     from rsjax.cli import add_config_flags
 
     p = argparse.ArgumentParser(prog="python -m rsjax.study", description="Robustness studies.")
