@@ -4,8 +4,8 @@
 loop stops after the running chunk with a checkpoint, and the handlers revert to the defaults, so
 a second signal aborts at once.
 
-``catch_early()`` (called first by ``train.py`` and ``python -m rsjax.study``, before JAX is
-imported): a SIGINT or SIGTERM that arrives during start-up (imports, restoring, compiling) is
+``catch_early()`` (called first by ``train.py`` and ``rsjax train|study``, before JAX is imported;
+by ``python -m rsjax.study``'s ``main``, after the package's imports): a SIGINT or SIGTERM that arrives during start-up (imports, restoring, compiling) is
 recorded, and the training loop then stops after its first chunk. Without it a Ctrl-C during
 start-up was lost: JAX registers a garbage-collector callback, Python raises a pending
 KeyboardInterrupt inside whatever Python code runs next, often that callback, and the collector

@@ -48,17 +48,10 @@ fields (c, beta, ...) are arguments of the compiled programs
 ``rsjax.sweep``.
 """
 
-import importlib
+from rsjax.study.ablation import ABLATION_C, ablation_c
+from rsjax.study.cli import main
+from rsjax.study.inventory import INVENTORY_ALGOS, inventory
+from rsjax.study.robustness import ROBUSTNESS_ALGOS, robustness, robustness_piece, summarise_robustness
 
-# imported on first use, so that ``python -m rsjax.study`` can set up its signal handling
-# (rsjax.signals.catch_early) before JAX is imported
-_WHERE = {"ABLATION_C": "ablation", "ablation_c": "ablation", "main": "cli", "INVENTORY_ALGOS": "inventory",
-          "inventory": "inventory", "ROBUSTNESS_ALGOS": "robustness", "robustness": "robustness",
-          "robustness_piece": "robustness", "summarise_robustness": "robustness"}
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name):
-    if name in _WHERE:
-        return getattr(importlib.import_module(f"rsjax.study.{_WHERE[name]}"), name)
-    raise AttributeError(f"module 'rsjax.study' has no attribute {name!r}")
+__all__ = ["ABLATION_C", "INVENTORY_ALGOS", "ROBUSTNESS_ALGOS", "ablation_c", "inventory", "main", "robustness",
+           "robustness_piece", "summarise_robustness"]
