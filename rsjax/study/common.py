@@ -181,8 +181,9 @@ def score_fn(env, nets, mus, sigmas, episodes, eval_seed, stall=(20.0, 600.0)):
 
     One policy's grid is one jitted call (compiled once), the policies a host loop:
     a single vmapped call over 4 policies x 30 cells x 8 episodes of HalfCheetah-acc
-    (960 MJX episodes) stalled on this CPU with every XLA thread asleep (jax 0.10,
-    2 cores), while 240 at a time ran; the loop also bounds memory. From the second policy on each
+    (960 MJX episodes) deadlocks in jaxlib's batched LAPACK Cholesky on a 2-thread pool, or
+    segfaults in XLA's YNNPACK fusion (docs/reliability.md; ``bench/eval_stall.py``), while 240
+    at a time run; the loop also bounds memory. From the second policy on each
     call is watched (``rsjax.watchdog``, ``stall`` = (factor, floor seconds) over the median call
     so far): a stalled call ends the process with one line naming it, exit status 3.
     """
