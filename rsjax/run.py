@@ -242,12 +242,12 @@ def _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, chec
                 on_chunk(i, ts)
             bad = [k for k in ("critic_loss", "actor_loss", "alpha", "q_mean") if not math.isfinite(m[k])]
             if bad:
-                last = checkpoint.latest_step(ckpt_dir)
+                good = checkpoint.latest_step(ckpt_dir)
                 raise TrainingDiverged(
                     f"non-finite {', '.join(bad)} in the chunk ending at env step {int(m['env_steps'])}: "
                     + ", ".join(f"{k}={m[k]}" for k in bad)
-                    + (f"; last good checkpoint: {ckpt_dir}/{last} (env step "
-                       f"{cfg.prefill_iters * cfg.num_envs + last * steps_per_chunk})" if last is not None else "")
+                    + (f"; last good checkpoint: {ckpt_dir}/{good} (env step "
+                       f"{cfg.prefill_iters * cfg.num_envs + good * steps_per_chunk})" if good is not None else "")
                     + ". Try a lower learning rate or a larger tau.")
             eta = (cfg.total_steps - m["env_steps"]) / max(sps, 1e-9)
             ret = m["episode_return"]
