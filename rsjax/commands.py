@@ -71,6 +71,8 @@ def train(argv=None, prog: str = "python train.py"):
             from rsjax.evaluate import evaluate_run
             evaluate_run(out, episodes=a.eval_episodes)
         print(_next_steps(out, prog), flush=True)
+        from rsjax.signals import release_early
+        release_early()                          # (a record no training loop claimed)
     except Interrupted as e:
         print(f"{e}; resume with: {prog} --resume {shlex.quote(out)}", file=sys.stderr)
         sys.exit(128 + e.signum)

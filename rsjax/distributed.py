@@ -32,21 +32,25 @@ def initialize(coordinator: str, num_processes: int | None = None, process_id: i
                heartbeat_s: int = 60, init_timeout_s: int = 300):
     """Join (or, as process 0, host) the distributed runtime; call before any JAX computation."""
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
-    if coordinator == "auto":
-        jax.distributed.initialize(heartbeat_timeout_seconds=heartbeat_s,
-                                   initialization_timeout=init_timeout_s)
-        return
-    host, _, port = coordinator.rpartition(":")
-    if not host or not port.isdigit():
-        raise ValueError(f"--coordinator must be HOST:PORT (or auto), got {coordinator!r}")
-    if num_processes is None or process_id is None:
-        raise ValueError("--coordinator needs --num-processes and --process-id")
-    if num_processes < 1 or not 0 <= process_id < num_processes:
+    auto = coordinator == "auto"           # addresses from the cluster (SLURM, TPU pods); flags given still win
+    if not auto:
+        host, _, port = coordinator.rpartition(":")
+        if not host or not port.isdigit():
+            raise ValueError(f"--coordinator must be HOST:PORT (or auto), got {coordinator!r}")
+        if num_processes is None or process_id is None:
+            raise ValueError("--coordinator needs --num-processes and --process-id")
+    if num_processes is not None and (num_processes < 1 or process_id is None
+                                      or not 0 <= process_id < num_processes):
         raise ValueError(f"--process-id must be in [0, {num_processes}) and --num-processes >= 1, "
                          f"got {process_id} of {num_processes}")
-    jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
-                               process_id=process_id, heartbeat_timeout_seconds=heartbeat_s,
-                               initialization_timeout=init_timeout_s)
+    try:
+        jax.distributed.initialize(coordinator_address=None if auto else coordinator,
+                                   num_processes=num_processes, process_id=process_id,
+                                   heartbeat_timeout_seconds=heartbeat_s, initialization_timeout=init_timeout_s)
+    except Exception as e:  # noqa: BLE001 -- JAX raises RuntimeError/ValueError/XlaRuntimeError here
+        first = str(e).strip().splitlines()[0][:300] if str(e).strip() else type(e).__name__
+        raise ValueError(f"could not join the sweep at {coordinator} as process {process_id} of "
+                         f"{num_processes} within {init_timeout_s}s: {first}") from None
 
 
 def is_peer_failure(exc: BaseException) -> bool:

@@ -124,37 +124,39 @@ def run_sweep(configs, seeds, out_dir=None, log=print, quiet=False, devices=None
         if writes else []
     pbar = None if quiet else bar(base.num_chunks, f"sweep {n_runs} runs", log, unit="chunk")
     dog, took = Watchdog(lambda: "none (a sweep keeps no checkpoints)", *stall), []
-    for i in range(base.num_chunks):
-        if took:
-            dog.arm(f"sweep chunk {i + 1}/{base.num_chunks}", float(np.median(took)))
-        tc = time.time()
-        try:
-            ts, m = _chunk_and_gather(chunk, ts, batched, i, n_runs)
-        finally:
-            dog.disarm()
-        if i:                                   # the first chunk compiles
-            took.append(time.time() - tc)
-        hist.append(m)
-        for j, w in enumerate(writers):
-            write_scalars(w, int(m["env_steps"][j]), {k: float(v[j]) for k, v in m.items()})
-        if on_chunk is not None:
-            on_chunk(i, ts, n_runs)
-        ret = np.asarray(m["episode_return"])
+    try:
+        for i in range(base.num_chunks):
+            if took:
+                dog.arm(f"sweep chunk {i + 1}/{base.num_chunks}", float(np.median(took)))
+            tc = time.time()
+            try:
+                ts, m = _chunk_and_gather(chunk, ts, batched, i, n_runs)
+            finally:
+                dog.disarm()
+            if i:                                   # the first chunk compiles
+                took.append(time.time() - tc)
+            hist.append(m)
+            for j, w in enumerate(writers):
+                write_scalars(w, int(m["env_steps"][j]), {k: float(v[j]) for k, v in m.items()})
+            if on_chunk is not None:
+                on_chunk(i, ts, n_runs)
+            ret = np.asarray(m["episode_return"])
+            if pbar is not None:
+                pbar.set_postfix_str(f"return mean {np.nanmean(ret):.2f} min {np.nanmin(ret):.2f} "
+                                     f"max {np.nanmax(ret):.2f}", refresh=False)
+                pbar.update(1)
+            elif not quiet:
+                el = time.time() - t0
+                eta = el / (i + 1) * (base.num_chunks - i - 1)
+                log(f"[sweep {len(configs)} runs] chunk {i + 1}/{base.num_chunks} | {el:.0f}s elapsed, "
+                    f"ETA {eta:.0f}s | return mean {np.nanmean(ret):.2f} min {np.nanmin(ret):.2f} "
+                    f"max {np.nanmax(ret):.2f}")
+    finally:
+        dog.close()
         if pbar is not None:
-            pbar.set_postfix_str(f"return mean {np.nanmean(ret):.2f} min {np.nanmin(ret):.2f} "
-                                 f"max {np.nanmax(ret):.2f}", refresh=False)
-            pbar.update(1)
-        elif not quiet:
-            el = time.time() - t0
-            eta = el / (i + 1) * (base.num_chunks - i - 1)
-            log(f"[sweep {len(configs)} runs] chunk {i + 1}/{base.num_chunks} | {el:.0f}s elapsed, "
-                f"ETA {eta:.0f}s | return mean {np.nanmean(ret):.2f} min {np.nanmin(ret):.2f} "
-                f"max {np.nanmax(ret):.2f}")
-    dog.close()
-    if pbar is not None:
-        pbar.close()
-    for w in writers:
-        w.close()
+            pbar.close()
+        for w in writers:
+            w.close()
     metrics = {k: np.stack([h[k] for h in hist]) for k in hist[0]} if hist else {}
     rows = []
     for j, (cfg, seed) in enumerate(zip(configs, seeds)):

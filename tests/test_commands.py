@@ -139,7 +139,6 @@ def test_a_second_writer_is_refused_naming_the_holder_and_a_dead_holder_is_taken
 
 
 @pytest.mark.slow
-@pytest.mark.slow
 def test_a_study_on_a_terminal_gets_a_bar_of_its_pieces(tmp_path):
     out = str(tmp_path / "study")
     args = [_rsjax(), "study", "robustness", *TINY, "--seeds", "0", "1", "--algos", "sac", "--episodes", "1",
@@ -153,6 +152,7 @@ def test_a_study_on_a_terminal_gets_a_bar_of_its_pieces(tmp_path):
     assert any("[point_acc study] piece 2/2: sac seed 1" in f for f in frames)
 
 
+@pytest.mark.slow
 def test_two_study_processes_split_the_pieces_and_each_summary_has_all(tmp_path):
     out = str(tmp_path / "study")
     args = [_rsjax(), "study", "robustness", *TINY, "--seeds", "0", "1", "--algos", "sac", "rs_sac",

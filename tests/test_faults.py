@@ -386,3 +386,18 @@ def test_a_signal_during_start_up_is_not_lost(tmp_path):
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err[-2000:]
     assert err.strip().splitlines()[-1].startswith("SIGINT: stopped at env step 750/4500, checkpoint saved in "), err
+
+
+def test_an_early_signal_is_claimed_by_the_loop_or_delivered_at_release():
+    from rsjax import signals
+    signals.catch_early()
+    os.kill(os.getpid(), signal.SIGINT)                  # recorded, not raised
+    with signals.stop_on_signals() as flag:
+        assert flag["signum"] == signal.SIGINT            # the training loop stops after its first chunk
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    signals.catch_early()
+    os.kill(os.getpid(), signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):                # no loop claimed it: delivered at the end
+        signals.release_early()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    signals.release_early()                               # nothing recorded: nothing happens

@@ -12,8 +12,8 @@ from rsjax.study.robustness import ROBUSTNESS_ALGOS, robustness
 
 
 def main(argv=None):
-    from rsjax.signals import catch_early
-    catch_early()                  # before JAX is imported: a signal during start-up is not lost
+    from rsjax.signals import catch_early, release_early
+    catch_early()                  # a signal during start-up is not lost (rsjax.signals)
     from rsjax.cli import add_config_flags
 
     p = argparse.ArgumentParser(prog="python -m rsjax.study", description="Robustness studies.")
@@ -69,6 +69,7 @@ def main(argv=None):
     enable_compilation_cache()
     try:
         if a.study == "attack":
+            release_early()        # no training loop here: a signal of the start-up is delivered now
             from rsjax.study.attack_curves import attack_pieces
             return attack_pieces(out=a.out, algos=a.algos, seeds=a.seeds, eps=a.eps, search=search_of(a),
                                  force=a.force)
@@ -93,6 +94,8 @@ def main(argv=None):
         sys.exit(128 + e.signum)
     except (ValueError, RuntimeError, TrainingDiverged) as e:       # (CheckpointError is a RuntimeError)
         sys.exit(f"error: {e}")
+    finally:
+        release_early()            # a signal no training loop claimed (every piece was done) ends it now
 
 
 if __name__ == "__main__":

@@ -116,16 +116,19 @@ def run_pieces(pieces, *, force: bool, title: str, log=print, after=None):
                     if finished_piece(path, cfg, expect, force):
                         say_above(pbar, log, f"[{title}] {label}: finished meanwhile by another process ({path}), "
                                              "not retrained")
+                        if pbar is not None:
+                            pbar.update(1)
                         continue
                     say_above(pbar, log, f"[{title}] piece {n + 1}/{len(left)}: {label}")
                     make()
             except Locked as e:
                 say_above(pbar, log, f"[{title}] {label}: skipped here, {e}")
-                continue
-            finally:
                 if pbar is not None:
                     pbar.update(1)
-            if pbar is None:
+                continue
+            if pbar is not None:
+                pbar.update(1)
+            else:
                 say(n + 1, len(left))
             if after is not None:
                 after()
