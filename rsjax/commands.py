@@ -173,7 +173,7 @@ def main(argv=None):
     if argv[0] == "--version":
         print(f"rsjax {version()}")
         return 0
-    if argv[0] in ("train", "study"):               # they train through rsjax.run: see rsjax.signals
+    if argv[0] == "study":          # before rsjax.study's imports (train's own first line does the same)
         from rsjax.signals import catch_early
         catch_early()
     if argv[0] not in SUBCOMMANDS:

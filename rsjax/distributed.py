@@ -48,9 +48,14 @@ def initialize(coordinator: str, num_processes: int | None = None, process_id: i
                                    num_processes=num_processes, process_id=process_id,
                                    heartbeat_timeout_seconds=heartbeat_s, initialization_timeout=init_timeout_s)
     except Exception as e:  # noqa: BLE001 -- JAX raises RuntimeError/ValueError/XlaRuntimeError here
-        first = str(e).strip().splitlines()[0][:300] if str(e).strip() else type(e).__name__
         raise ValueError(f"could not join the sweep at {coordinator} as process {process_id} of "
-                         f"{num_processes} within {init_timeout_s}s: {first}") from None
+                         f"{num_processes} within {init_timeout_s}s: {first_line(e)}") from None
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (at most 300 characters), or its type's name."""
+    text = str(exc).strip()
+    return text.splitlines()[0][:300] if text else type(exc).__name__
 
 
 def is_peer_failure(exc: BaseException) -> bool:

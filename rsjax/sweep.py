@@ -87,10 +87,9 @@ def _chunk_and_gather(chunk, ts, batched, i, n_runs):
         return ts, jax.tree_util.tree_map(lambda x: np.asarray(x)[:n_runs], _gather(m))
     except Exception as e:      # noqa: BLE001 -- only a lost peer is translated; the rest re-raised
         if distributed.is_peer_failure(e):
-            first = str(e).strip().splitlines()[0][:300]
             raise distributed.PeerLost(
                 f"sweep {distributed.where()}: lost contact with the other processes in chunk {i + 1} "
-                f"({first}); another process died or was stopped; nothing of this sweep was written: "
+                f"({distributed.first_line(e)}); another process died or was stopped; nothing of this sweep was written: "
                 "start every process again") from e
         raise
 
