@@ -9,8 +9,7 @@ import pytest
 
 from rsjax import study
 from rsjax.study.budget import budget, milestone_chunk
-
-pytestmark = pytest.mark.slow
+from rsjax.study.verdict import about_equal, above
 
 # buffer_size 1000 <= every run's steps: the runs of 1000 and 3000 steps allocate the same buffer, so the
 # first 1000 steps of the long run are those of the short one
@@ -22,6 +21,7 @@ def _piece(out, steps, algo, seed=0):
     return json.load(open(os.path.join(out, f"m{steps // 1000}k", algo, f"seed{seed}.json")))
 
 
+@pytest.mark.slow
 def test_budget_milestones_equal_short_runs_and_survive_a_lost_run(tmp_path, capsys):
     out = str(tmp_path / "budget")
     s = budget(env="point_acc", out=out, algos=("sac", "rs_sac"), seeds=(0,), milestones=(1000, 2000, 3000),
@@ -40,6 +40,12 @@ def test_budget_milestones_equal_short_runs_and_survive_a_lost_run(tmp_path, cap
         assert r["grid_average_mean"] == pytest.approx(np.mean(p["scores"]))
         assert r["last_sigma_mean"] == pytest.approx(np.mean(np.asarray(p["scores"])[:, -1]))
     assert json.load(open(os.path.join(out, "m1k", "summary.json")))["budget"].startswith("1k steps")
+    # every claim judged at every milestone, from the same per-seed numbers
+    assert [(v["env_steps"], v["claim"][:10]) for v in s["verdicts"]][:3] == [
+        (1000, "RS-SAC mor"), (2000, "RS-SAC mor"), (3000, "RS-SAC mor")] and len(s["verdicts"]) == 9
+    v = s["verdicts"][0]
+    assert v["gap"] == pytest.approx(rows[0]["grid_average_mean"] - s["algos"]["sac"][0]["grid_average_mean"])
+    assert os.path.exists(os.path.join(out, "verdicts.csv"))
 
     # the 1k milestone of the 3k run is the robustness piece of a run of 1k steps
     ref = study.robustness(env="point_acc", out=str(tmp_path / "ref"), algos=("rs_sac",), seeds=(0,),
@@ -73,3 +79,17 @@ def test_budget_refuses_a_milestone_that_is_not_a_chunk_end():
     for bad in (1100, 500, 3250):
         with pytest.raises(ValueError, match=f"milestone {bad} is not the end of a chunk"):
             milestone_chunk(cfg, bad)
+
+
+def test_the_verdict_rule_of_plan_md():
+    # gap against the larger of the two population stds (ddof 0)
+    assert above([10, 12], [0, 2])["verdict"] == "holds"                                  # gap 10 > std 1
+    assert above([3, 5], [0, 6])["verdict"] == "unresolved"                               # gap 1 <= std 3
+    assert above([0, 2], [0, 4])["verdict"] == "does not hold (within the seed spread)"   # gap -1, std 2
+    assert above([0, 2], [10, 12])["verdict"] == "does not hold (clearly)"
+    r = above([1.0, 2.0, 3.0], [1.0])
+    assert r["gap"] == pytest.approx(1.0) and r["std"] == pytest.approx(np.std([1, 2, 3])) and r["seeds"] == (3, 1)
+    assert about_equal([0, 2], [1, 3])["verdict"] == "holds"                              # |gap| 1 <= std 1
+    assert about_equal([0, 2], [5, 7])["verdict"] == "does not hold"
+    with pytest.raises(ValueError, match="finite values"):
+        above([1.0, float("nan")], [0.0])

@@ -26,8 +26,14 @@ import numpy as np
 from rsjax import io
 from rsjax.study.common import finished_piece, git_commit, run_pieces, train_piece
 from rsjax.study.robustness import algo_rank, grid_piece, grid_settings, save_policy, summarise_robustness
+from rsjax.study.verdict import about_equal, above
 
 MILESTONES = (100_000, 250_000, 500_000, 750_000, 1_000_000)
+# the paper's claims about SAC against RS-SAC, judged at every milestone both have reached:
+# (claim, the summary's per-seed key, rule, A, B)
+CLAIMS = (("RS-SAC more robust than SAC: grid average (Figs 3/4)", "grid_average", above, "rs_sac", "sac"),
+          ("RS-SAC more robust than SAC: largest-sigma column (Figs 8/9)", "last_sigma", above, "rs_sac", "sac"),
+          ("similar nominal training returns (Fig 7)", "final_train_return", about_equal, "rs_sac", "sac"))
 
 
 def milestone_dir(out: str, steps: int) -> str:
@@ -152,7 +158,9 @@ def budget(*, env: str, out: str, algos=("sac", "rs_sac"), seeds=(0, 1, 2), over
 def summarise_budget(out: str, env: str, log=print) -> dict:
     """From every milestone piece in ``out``: per algorithm and milestone, the grid average and the
     largest-sigma column mean (mean and std over seeds, and per seed), and the nominal training
-    return of the last 10 chunks; ``budget.json``, ``budget.csv``, ``budget.png``."""
+    return of the last 10 chunks; at every milestone where both algorithms of a claim in ``CLAIMS``
+    have pieces, its verdict (``rsjax.study.verdict``); ``budget.json``, ``budget.csv``,
+    ``verdicts.csv``, ``budget.png``."""
     from rsjax import plots
     from rsjax.study.robustness import FINAL_CHUNKS
 
@@ -187,7 +195,12 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
         return summary
     sigma = next(iter(next(iter(per.values())).values()))[0]["sigma"]
     summary["last_sigma"] = sigma
+    summary["verdicts"] = verdicts(summary)
     io.write_json(os.path.join(out, "budget.json"), summary)
+    io.write_csv(os.path.join(out, "verdicts.csv"),
+                 [[v["env_steps"], v["claim"], f"{v['gap']:.2f}", f"{v['std']:.2f}", "/".join(map(str, v["seeds"])),
+                   v["verdict"]] for v in summary["verdicts"]],
+                 header=["env_steps", "claim", "gap (A - B)", "larger seed std", "seeds (A/B)", "verdict"])
     io.write_csv(os.path.join(out, "budget.csv"), rows,
                  header=["algo", "env_steps", "seeds", "grid_average_mean", f"sigma{sigma:g}_column_mean",
                          "final_train_return_mean"])
@@ -195,4 +208,17 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
     for algo, ms in summary["algos"].items():
         log(f"[budget] {algo}: " + ", ".join(f"{m['env_steps'] // 1000}k {m['grid_average_mean']:.1f} "
                                               f"({len(m['seeds'])})" for m in ms))
+    for v in summary["verdicts"]:
+        log(f"[budget] {v['env_steps'] // 1000}k, {v['claim']}: {v['verdict']} (gap {v['gap']:.1f}, "
+            f"larger std {v['std']:.1f}, seeds {v['seeds'][0]}/{v['seeds'][1]})")
     return summary
+
+
+def verdicts(summary) -> list:
+    """Every claim of ``CLAIMS`` at every milestone that both its algorithms have reached."""
+    found = []
+    for claim, key, rule, a, b in CLAIMS:
+        at = {algo: {m["env_steps"]: m[f"{key}_per_seed"] for m in summary["algos"].get(algo, ())} for algo in (a, b)}
+        for steps in sorted(set(at[a]) & set(at[b])):
+            found.append({"env_steps": steps, "claim": claim, "a": a, "b": b, **rule(at[a][steps], at[b][steps])})
+    return found
