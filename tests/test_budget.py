@@ -38,11 +38,13 @@ def test_budget_milestones_equal_short_runs_and_survive_a_lost_run(tmp_path, cap
     for r in rows:
         p = _piece(out, r["env_steps"], "rs_sac")
         assert r["grid_average_mean"] == pytest.approx(np.mean(p["scores"]))
-        assert r["last_sigma_mean"] == pytest.approx(np.mean(np.asarray(p["scores"])[:, -1]))
+        sc = np.asarray(p["scores"])
+        assert r["last_sigma_mean"] == pytest.approx(np.mean(sc[:, -1]))
+        assert r["sigma_ratio_mean"] == pytest.approx(np.mean(sc[:, -1]) / np.mean(sc[:, 0]))
     assert json.load(open(os.path.join(out, "m1k", "summary.json")))["budget"].startswith("1k steps")
     # every claim judged at every milestone, from the same per-seed numbers
     assert [(v["env_steps"], v["claim"][:10]) for v in s["verdicts"]][:3] == [
-        (1000, "RS-SAC mor"), (2000, "RS-SAC mor"), (3000, "RS-SAC mor")] and len(s["verdicts"]) == 9
+        (1000, "RS-SAC mor"), (2000, "RS-SAC mor"), (3000, "RS-SAC mor")] and len(s["verdicts"]) == 12
     v = s["verdicts"][0]
     assert v["gap"] == pytest.approx(rows[0]["grid_average_mean"] - s["algos"]["sac"][0]["grid_average_mean"])
     assert os.path.exists(os.path.join(out, "verdicts.csv"))

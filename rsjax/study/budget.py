@@ -32,7 +32,9 @@ MILESTONES = (100_000, 250_000, 500_000, 750_000, 1_000_000)
 # the paper's claims about SAC against RS-SAC, judged at every milestone both have reached:
 # (claim, the summary's per-seed key, rule, A, B)
 CLAIMS = (("RS-SAC more robust than SAC: grid average (Figs 3/4)", "grid_average", above, "rs_sac", "sac"),
-          ("RS-SAC more robust than SAC: largest-sigma column (Figs 8/9)", "last_sigma", above, "rs_sac", "sac"),
+          ("return falls more slowly with sigma for RS-SAC: per-seed sigma ratio (Figs 8/9)", "sigma_ratio", above,
+           "rs_sac", "sac"),
+          ("RS-SAC above SAC at the largest sigma: its column mean", "last_sigma", above, "rs_sac", "sac"),
           ("similar nominal training returns (Fig 7)", "final_train_return", about_equal, "rs_sac", "sac"))
 
 
@@ -157,7 +159,8 @@ def budget(*, env: str, out: str, algos=("sac", "rs_sac"), seeds=(0, 1, 2), over
 
 def summarise_budget(out: str, env: str, log=print) -> dict:
     """From every milestone piece in ``out``: per algorithm and milestone, the grid average and the
-    largest-sigma column mean (mean and std over seeds, and per seed), and the nominal training
+    largest-sigma column mean, the sigma ratio (largest-sigma column / smallest-sigma column, of
+    each seed's grid, as the 100k study's; mean and std over seeds, and per seed), and the nominal training
     return of the last 10 chunks; at every milestone where both algorithms of a claim in ``CLAIMS``
     have pieces, its verdict (``rsjax.study.verdict``); ``budget.json``, ``budget.csv``,
     ``verdicts.csv``, ``budget.png``."""
@@ -178,6 +181,7 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
                 ret = [np.nan if v is None else v for v in p["curve"]["episode_return"]][-FINAL_CHUNKS:]
                 per.setdefault(algo, {}).setdefault(p["env_steps"], []).append(
                     {"seed": p["seed"], "grid_average": float(sc.mean()), "last_sigma": float(sc[:, -1].mean()),
+                     "sigma_ratio": float(sc[:, -1].mean() / sc[:, 0].mean()),
                      "final_train_return": float(np.nanmean(ret)), "sigma": p["sigma"][-1]})
     summary = {"env": env, "algos": {}}
     for algo in sorted(per, key=algo_rank):
@@ -185,12 +189,13 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
         for steps in sorted(per[algo]):
             ps = sorted(per[algo][steps], key=lambda r: r["seed"])
             row = {"env_steps": steps, "seeds": [r["seed"] for r in ps]}
-            for k in ("grid_average", "last_sigma", "final_train_return"):
+            for k in ("grid_average", "last_sigma", "sigma_ratio", "final_train_return"):
                 v = np.asarray([r[k] for r in ps])
                 row.update({f"{k}_mean": float(v.mean()), f"{k}_std": float(v.std()), f"{k}_per_seed": v.tolist()})
             summary["algos"][algo].append(row)
             rows.append([algo, steps, len(ps), *(f"{row[f'{k}_mean']:.2f}" for k in
-                                                  ("grid_average", "last_sigma", "final_train_return"))])
+                                                  ("grid_average", "last_sigma", "sigma_ratio",
+                                                   "final_train_return"))])
     if not rows:
         return summary
     sigma = next(iter(next(iter(per.values())).values()))[0]["sigma"]
@@ -203,7 +208,7 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
                  header=["env_steps", "claim", "gap (A - B)", "larger seed std", "seeds (A/B)", "verdict"])
     io.write_csv(os.path.join(out, "budget.csv"), rows,
                  header=["algo", "env_steps", "seeds", "grid_average_mean", f"sigma{sigma:g}_column_mean",
-                         "final_train_return_mean"])
+                         "sigma_ratio_mean", "final_train_return_mean"])
     plots.budget_figure(summary, os.path.join(out, "budget.png"), title=f"{env}: robustness against budget")
     for algo, ms in summary["algos"].items():
         log(f"[budget] {algo}: " + ", ".join(f"{m['env_steps'] // 1000}k {m['grid_average_mean']:.1f} "
