@@ -238,3 +238,31 @@ def test_a_piece_finished_by_another_process_meanwhile_is_not_trained(tmp_path):
     run_pieces([(f"seed {s}", paths[s], cfg, {"tag": 1}, lambda s=s: make(s)) for s in (0, 1)],
                force=False, title="t", log=lines.append)
     assert trained == [0] and any("finished meanwhile" in line for line in lines)
+
+
+def test_two_processes_on_one_study_split_its_pieces(tmp_path):
+    """A piece whose lock another process holds is skipped with a line; the rest are trained here
+    (the budget study's queue: two copies of one command share its pieces)."""
+    import subprocess
+    import sys
+    import time
+
+    from rsjax.config import make_config
+    from rsjax.study.common import run_pieces
+    cfg, trained, lines = make_config(env="point_acc", algo="sac"), [], []
+    paths = [str(tmp_path / f"seed{s}.json") for s in (0, 1)]
+    lock = paths[0][:-len(".json")] + ".lock"
+    holder = subprocess.Popen([sys.executable, "-c", "import time; from rsjax.lock import writer_lock\n"
+                               f"with writer_lock({lock!r}):\n    print('held', flush=True); time.sleep(60)"],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        t0 = time.time()
+        run_pieces([(f"seed {s}", paths[s], cfg, {"tag": 1}, lambda s=s: trained.append(s)) for s in (0, 1)],
+                   force=False, title="t", log=lines.append)
+        assert time.time() - t0 < 30                       # skipped, not waited for
+    finally:
+        holder.kill()
+        holder.wait()
+    assert trained == [1]
+    assert any("seed 0: skipped here" in line and str(holder.pid) in line for line in lines), lines
