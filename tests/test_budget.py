@@ -42,11 +42,11 @@ def test_budget_milestones_equal_short_runs_and_survive_a_lost_run(tmp_path, cap
         assert r["last_sigma_mean"] == pytest.approx(np.mean(sc[:, -1]))
         assert r["sigma_ratio_mean"] == pytest.approx(np.mean(sc[:, -1]) / np.mean(sc[:, 0]))
     assert json.load(open(os.path.join(out, "m1k", "summary.json")))["budget"].startswith("1k steps")
-    # every claim judged at every milestone, from the same per-seed numbers
-    assert [(v["env_steps"], v["claim"][:10]) for v in s["verdicts"]][:3] == [
-        (1000, "RS-SAC mor"), (2000, "RS-SAC mor"), (3000, "RS-SAC mor")] and len(s["verdicts"]) == 12
-    v = s["verdicts"][0]
-    assert v["gap"] == pytest.approx(rows[0]["grid_average_mean"] - s["algos"]["sac"][0]["grid_average_mean"])
+    # every claim at every milestone, on the seeds there: one seed a side gives no verdict
+    from rsjax.study.budget import CLAIMS
+    assert [(v["env_steps"], v["claim"]) for v in s["verdicts"]] == [(m, c[0]) for c in CLAIMS for m in (1000, 2000, 3000)]
+    assert {v["verdict"] for v in s["verdicts"]} == {"no verdict (fewer than 2 seeds a side)"}
+    assert s["verdicts"][0]["seeds_a"] == [0] == s["verdicts"][0]["seeds_b"]
     assert os.path.exists(os.path.join(out, "verdicts.csv"))
 
     # the 1k milestone of the 3k run is the robustness piece of a run of 1k steps
@@ -87,11 +87,14 @@ def test_the_verdict_rule_of_plan_md():
     # gap against the larger of the two population stds (ddof 0)
     assert above([10, 12], [0, 2])["verdict"] == "holds"                                  # gap 10 > std 1
     assert above([3, 5], [0, 6])["verdict"] == "unresolved"                               # gap 1 <= std 3
+    assert above([1, 3], [1, 1])["verdict"] == "unresolved"                               # gap 1 == std 1
+    assert above([0, 2], [0, 2])["verdict"] == "does not hold (within the seed spread)"   # gap 0
     assert above([0, 2], [0, 4])["verdict"] == "does not hold (within the seed spread)"   # gap -1, std 2
-    assert above([0, 2], [10, 12])["verdict"] == "does not hold (clearly)"
-    r = above([1.0, 2.0, 3.0], [1.0])
-    assert r["gap"] == pytest.approx(1.0) and r["std"] == pytest.approx(np.std([1, 2, 3])) and r["seeds"] == (3, 1)
+    assert above([0, 2], [2, 4])["verdict"] == "does not hold (clearly)"                  # gap -2, std 1
+    r = above([1.0, 2.0, 3.0], [2.0, 2.0])
+    assert r["gap"] == pytest.approx(0.0) and r["std"] == pytest.approx(np.std([1, 2, 3])) and r["seeds"] == (3, 2)
     assert about_equal([0, 2], [1, 3])["verdict"] == "holds"                              # |gap| 1 <= std 1
     assert about_equal([0, 2], [5, 7])["verdict"] == "does not hold"
-    with pytest.raises(ValueError, match="finite values"):
-        above([1.0, float("nan")], [0.0])
+    # no verdict from one seed a side (no spread) or a non-finite value
+    assert above([5.0], [0.0, 1.0])["verdict"] == "no verdict (fewer than 2 seeds a side)"
+    assert about_equal([1.0, float("nan")], [0.0, 1.0])["verdict"] == "no verdict (a non-finite value)"

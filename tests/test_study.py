@@ -256,6 +256,8 @@ def test_two_processes_on_one_study_split_its_pieces(tmp_path):
                                f"with writer_lock({lock!r}):\n    print('held', flush=True); time.sleep(60)"],
                               stdout=subprocess.PIPE, text=True)
     try:
+        import select
+        assert select.select([holder.stdout], [], [], 60)[0], "the lock holder did not start"
         assert holder.stdout.readline().strip() == "held"
         t0 = time.time()
         run_pieces([(f"seed {s}", paths[s], cfg, {"tag": 1}, lambda s=s: trained.append(s)) for s in (0, 1)],
@@ -265,4 +267,4 @@ def test_two_processes_on_one_study_split_its_pieces(tmp_path):
         holder.kill()
         holder.wait()
     assert trained == [1]
-    assert any("seed 0: skipped here" in line and str(holder.pid) in line for line in lines), lines
+    assert any("seed 0: skipped here" in line and f"pid {holder.pid} on" in line for line in lines), lines

@@ -31,11 +31,14 @@ from rsjax.study.verdict import about_equal, above
 MILESTONES = (100_000, 250_000, 500_000, 750_000, 1_000_000)
 # the paper's claims about SAC against RS-SAC, judged at every milestone both have reached:
 # (claim, the summary's per-seed key, rule, A, B)
-CLAIMS = (("RS-SAC more robust than SAC: grid average (Figs 3/4)", "grid_average", above, "rs_sac", "sac"),
-          ("return falls more slowly with sigma for RS-SAC: per-seed sigma ratio (Figs 8/9)", "sigma_ratio", above,
+CLAIMS = (("SAC less robust than RS-SAC: grid average (also Figs 3/4, against SAC only)", "grid_average", above,
            "rs_sac", "sac"),
-          ("RS-SAC above SAC at the largest sigma: its column mean", "last_sigma", above, "rs_sac", "sac"),
-          ("similar nominal training returns (Fig 7)", "final_train_return", about_equal, "rs_sac", "sac"))
+          ("return falls more slowly with sigma for RS-SAC than SAC: per-seed sigma ratio (Figs 8/9)",
+           "sigma_ratio", above, "rs_sac", "sac"),
+          ("similar nominal training returns, RS-SAC and SAC (Fig 7)", "final_train_return", about_equal,
+           "rs_sac", "sac"),
+          ("RS-SAC above SAC at the largest sigma: its column mean (a further reading)", "last_sigma", above,
+           "rs_sac", "sac"))
 
 
 def milestone_dir(out: str, steps: int) -> str:
@@ -153,7 +156,8 @@ def budget(*, env: str, out: str, algos=("sac", "rs_sac"), seeds=(0, 1, 2), over
                                     checkpoint_every=checkpoint_every, log=log)
         return f"{algo} seed {seed}", path, cfg, expect, make
 
-    run_pieces([piece(s, a) for s in seeds for a in algos], force=force, title=f"{env} budget", log=log)
+    # algorithm by algorithm in the given order (the longest first in the documented queue)
+    run_pieces([piece(s, a) for a in algos for s in seeds], force=force, title=f"{env} budget", log=log)
     return summarise_budget(out, env, log=log)
 
 
@@ -181,7 +185,7 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
                 ret = [np.nan if v is None else v for v in p["curve"]["episode_return"]][-FINAL_CHUNKS:]
                 per.setdefault(algo, {}).setdefault(p["env_steps"], []).append(
                     {"seed": p["seed"], "grid_average": float(sc.mean()), "last_sigma": float(sc[:, -1].mean()),
-                     "sigma_ratio": float(sc[:, -1].mean() / sc[:, 0].mean()),
+                     "sigma_ratio": _ratio(sc),
                      "final_train_return": float(np.nanmean(ret)), "sigma": p["sigma"][-1]})
     summary = {"env": env, "algos": {}}
     for algo in sorted(per, key=algo_rank):
@@ -203,9 +207,10 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
     summary["verdicts"] = verdicts(summary)
     io.write_json(os.path.join(out, "budget.json"), summary)
     io.write_csv(os.path.join(out, "verdicts.csv"),
-                 [[v["env_steps"], v["claim"], f"{v['gap']:.2f}", f"{v['std']:.2f}", "/".join(map(str, v["seeds"])),
-                   v["verdict"]] for v in summary["verdicts"]],
-                 header=["env_steps", "claim", "gap (A - B)", "larger seed std", "seeds (A/B)", "verdict"])
+                 [[v["env_steps"], v["claim"], f"{v['gap']:.2f}", f"{v['std']:.2f}",
+                   " ".join(map(str, v["seeds_a"])) + " / " + " ".join(map(str, v["seeds_b"])), v["verdict"]]
+                  for v in summary["verdicts"]],
+                 header=["env_steps", "claim", "gap (A - B)", "larger seed std", "seeds (A / B)", "verdict"])
     io.write_csv(os.path.join(out, "budget.csv"), rows,
                  header=["algo", "env_steps", "seeds", "grid_average_mean", f"sigma{sigma:g}_column_mean",
                          "sigma_ratio_mean", "final_train_return_mean"])
@@ -215,15 +220,25 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
                                               f"({len(m['seeds'])})" for m in ms))
     for v in summary["verdicts"]:
         log(f"[budget] {v['env_steps'] // 1000}k, {v['claim']}: {v['verdict']} (gap {v['gap']:.1f}, "
-            f"larger std {v['std']:.1f}, seeds {v['seeds'][0]}/{v['seeds'][1]})")
+            f"larger std {v['std']:.1f}, seeds {len(v['seeds_a'])}/{len(v['seeds_b'])})")
     return summary
 
 
+def _ratio(scores) -> float:
+    """A seed's sigma ratio: its largest-sigma column mean / its smallest's (NaN where the smallest
+    is <= 0: then the ratio does not say which falls faster, and the claim gets no verdict)."""
+    first, last = float(scores[:, 0].mean()), float(scores[:, -1].mean())
+    return last / first if first > 0 else float("nan")
+
+
 def verdicts(summary) -> list:
-    """Every claim of ``CLAIMS`` at every milestone that both its algorithms have reached."""
+    """Every claim of ``CLAIMS`` at every milestone that both its algorithms have reached, on the
+    seeds each has there (recorded)."""
     found = []
     for claim, key, rule, a, b in CLAIMS:
-        at = {algo: {m["env_steps"]: m[f"{key}_per_seed"] for m in summary["algos"].get(algo, ())} for algo in (a, b)}
+        at = {algo: {m["env_steps"]: m for m in summary["algos"].get(algo, ())} for algo in (a, b)}
         for steps in sorted(set(at[a]) & set(at[b])):
-            found.append({"env_steps": steps, "claim": claim, "a": a, "b": b, **rule(at[a][steps], at[b][steps])})
+            ma, mb = at[a][steps], at[b][steps]
+            found.append({"env_steps": steps, "claim": claim, "a": a, "b": b, "seeds_a": ma["seeds"],
+                          "seeds_b": mb["seeds"], **rule(ma[f"{key}_per_seed"], mb[f"{key}_per_seed"])})
     return found
