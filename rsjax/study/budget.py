@@ -207,7 +207,7 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
     summary["verdicts"] = verdicts(summary)
     io.write_json(os.path.join(out, "budget.json"), summary)
     io.write_csv(os.path.join(out, "verdicts.csv"),
-                 [[v["env_steps"], v["claim"], f"{v['gap']:.2f}", f"{v['std']:.2f}",
+                 [[v["env_steps"], v["claim"], f"{v['gap']:.4g}", f"{v['std']:.4g}",
                    " ".join(map(str, v["seeds_a"])) + " / " + " ".join(map(str, v["seeds_b"])), v["verdict"]]
                   for v in summary["verdicts"]],
                  header=["env_steps", "claim", "gap (A - B)", "larger seed std", "seeds (A / B)", "verdict"])
@@ -219,8 +219,8 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
         log(f"[budget] {algo}: " + ", ".join(f"{m['env_steps'] // 1000}k {m['grid_average_mean']:.1f} "
                                               f"({len(m['seeds'])})" for m in ms))
     for v in summary["verdicts"]:
-        log(f"[budget] {v['env_steps'] // 1000}k, {v['claim']}: {v['verdict']} (gap {v['gap']:.1f}, "
-            f"larger std {v['std']:.1f}, seeds {len(v['seeds_a'])}/{len(v['seeds_b'])})")
+        log(f"[budget] {v['env_steps'] // 1000}k, {v['claim']}: {v['verdict']} (gap {v['gap']:.4g}, "
+            f"larger std {v['std']:.4g}, seeds {len(v['seeds_a'])}/{len(v['seeds_b'])})")
     return summary
 
 
