@@ -3,8 +3,8 @@ the seed spread.
 
 "A above B" **holds** when mean(A) - mean(B) > s, s = the larger of the two seed stds (population
 std, ddof 0); it is **unresolved** when 0 < gap <= s; it **does not hold** when gap <= 0 (*clearly*
-when -gap > s, else *within the seed spread*). "A about equal to B" holds when |gap| <= s. A gap exactly equal to s is not "more than" it:
-unresolved (about equal). The rule is for 3 seeds a side; with fewer than 2 on either side, or a
+when -gap > s, else *within the seed spread*). "A about equal to B" holds when |gap| <= s. A gap
+exactly equal to s is not "more than" it: unresolved (about equal). The rule is for 3 seeds a side; with fewer than 2 on either side, or a
 non-finite value, there is no verdict (``NO_VERDICT``), since one seed has no spread to judge by.
 """
 from __future__ import annotations
