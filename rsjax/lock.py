@@ -28,6 +28,26 @@ def _holder(path):
         return None
 
 
+def live_holder(path: str):
+    """The pid of the live process on this host that holds the lock file ``path``, read from its
+    holder file without touching the lock; None if none (a holder file left by a killed process
+    names a dead pid, and one from another host cannot be checked from here)."""
+    h = _holder(path + ".json")
+    try:
+        pid = int(h["pid"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    if h.get("host") != socket.gethostname():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:          # alive, another user's
+        pass
+    return pid
+
+
 def _describe(h) -> str:
     return f"pid {h.get('pid')} on {h.get('host')} since {h.get('since')}" if h else "another process"
 

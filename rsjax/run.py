@@ -76,7 +76,7 @@ class Interrupted(Exception):
         self.signum, self.env_steps = signum, env_steps
 
 
-def _fmt_time(s: float) -> str:
+def fmt_time(s: float) -> str:
     if not math.isfinite(s):
         return "?"
     s = int(s)
@@ -252,7 +252,7 @@ def _loop(cfg, seed, out_dir, ts, rows, start, chunk_fn, stop_after_chunks, chec
             eta = (cfg.total_steps - m["env_steps"]) / max(sps, 1e-9)
             ret = m["episode_return"]
             mon.chunk(m, f"[{cfg.env} {cfg.algo}] step {int(m['env_steps'])}/{cfg.total_steps} "
-                      f"({100 * m['env_steps'] / cfg.total_steps:3.0f}%) | {sps:6.1f} steps/s | ETA {_fmt_time(eta)} "
+                      f"({100 * m['env_steps'] / cfg.total_steps:3.0f}%) | {sps:6.1f} steps/s | ETA {fmt_time(eta)} "
                       f"| return {ret:8.2f} ({int(m['episodes'])} ep) | critic {m['critic_loss']:.3g} "
                       f"| actor {m['actor_loss']:.3g} | alpha {m['alpha']:.3g}")
             done_here += 1

@@ -98,3 +98,46 @@ def test_the_verdict_rule_of_plan_md():
     # no verdict from one seed a side (no spread) or a non-finite value
     assert above([5.0], [0.0, 1.0])["verdict"] == "no verdict (fewer than 2 seeds a side)"
     assert about_equal([1.0, float("nan")], [0.0, 1.0])["verdict"] == "no verdict (a non-finite value)"
+
+
+def test_budget_status_reads_pieces_checkpoints_locks_and_rates(tmp_path, capsys):
+    """``budget --status``: committed and reproduced milestones, the checkpoint, a live lock holder
+    (a dead one's file ignored), env steps left and the ETA at the run's rate, else the latest piece's."""
+    import socket
+    import subprocess
+
+    from rsjax.study.cli import main
+
+    out, work = tmp_path / "study", tmp_path / "work"
+
+    def put(path, rec):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(rec))
+
+    put(out / "m1k/rs_sac/seed0.json", {"env_steps": 1000, "train_wall_s": 10.0, "reproduced": [{"bit_equal": True}]})
+    put(out / "m2k/rs_sac/seed0.json", {"env_steps": 2000, "train_wall_s": 40.0, "reproduced": [{"bit_equal": False}]})
+    put(out / "m3k/sac/seed0.json", {"env_steps": 3000, "train_wall_s": 30.0})
+    run = work / "rs_sac_seed0"
+    put(run / "checkpoints/8/rsjax_manifest.json", {"files": {}})
+    (run / "metrics.jsonl").write_text("".join(json.dumps({"chunk": c, "chunk_s": 2.5}) + "\n" for c in range(1, 9)))
+    put(out / "m3k/rs_sac/seed1.lock.json", {"pid": os.getpid(), "host": socket.gethostname(), "since": "now"})
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    put(out / "m3k/sac/seed1.lock.json", {"pid": dead.pid, "host": socket.gethostname(), "since": "then"})
+
+    rows = main(["budget", "--status", "--env", "point_acc", "--algos", "rs_sac", "sac", "--seeds", "0", "1",
+                 "--steps", "3000", "--learning-starts", "500", "--chunk-steps", "250",
+                 "--milestones", "1000", "2000", "3000", "--out", str(out), "--work", str(work)])
+    by = {(r["algo"], r["seed"]): r for r in rows}
+    r = by["rs_sac", 0]
+    assert (r["committed"], r["reproduced"], r["differs"]) == ([1000, 2000], [1000], [2000])
+    assert (r["checkpoint"], r["running"], r["left"]) == (2500, None, 500)
+    assert r["rate"] == pytest.approx(100.0) and r["rate_from"] == "run" and r["eta_s"] == pytest.approx(5.0)
+    r = by["rs_sac", 1]       # held by this live process; no run folder: the rate of rs_sac's latest piece
+    assert r["running"] == os.getpid() and r["left"] == 3000 and r["committed"] == []
+    assert r["rate"] == pytest.approx(50.0) and r["rate_from"] == "piece" and r["eta_s"] == pytest.approx(60.0)
+    assert by["sac", 0]["left"] == 0 and by["sac", 0]["eta_s"] == 0.0
+    assert by["sac", 1]["running"] is None and by["sac", 1]["rate"] == pytest.approx(100.0)
+    text = capsys.readouterr().out
+    assert "1k= 2k!" in text and f"running {os.getpid()}" in text and "stopped" in text and "not started" in text
+    assert "left: rs_sac 3.5k env steps, sac 3k env steps" in text

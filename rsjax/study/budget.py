@@ -115,22 +115,11 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
     train_piece(cfg, seed, run_dir, on_chunk=on_chunk, checkpoint_every=checkpoint_every, log=log)
 
 
-def budget(*, env: str, out: str, algos=("sac", "rs_sac"), seeds=(0, 1, 2), overrides=None,
-           milestones=MILESTONES, eval_policies: int = 4, episodes: int = 8, grid_mu=None, grid_sigma=None,
-           fixed_mu=None, work_dir=None, checkpoint_every: int = 10, force: bool = False, log=print):
-    """Every (algorithm, seed) whose last milestone piece is missing, trained with milestones
-    (``budget_piece``); ``overrides``: config fields shared by all (``beta``/``K``: RS-SAC only).
-    Returns ``summarise_budget``'s summary."""
-    import envs_mjx
+def budget_configs(env: str, algos, overrides, milestones) -> dict:
+    """Each algorithm's config (``overrides`` shared; ``beta``/``K``: RS-SAC only), every milestone
+    checked to end a chunk of it before anything trains."""
     from rsjax.config import make_config
 
-    task = envs_mjx.spec(env)
-    mus = [float(m) for m in (grid_mu or task.eval_mu)]
-    sigmas = [float(s) for s in (grid_sigma or task.eval_sigma)]
-    if eval_policies < 1 or episodes < 1:
-        raise ValueError("--eval-policies and --episodes must be >= 1")
-    milestones = sorted({int(m) for m in milestones})
-    work_dir = work_dir or os.path.join(out, "_runs")
     cfgs = {}
     for algo in algos:
         kw = dict(overrides or {}, env=env, algo=algo)
@@ -139,7 +128,26 @@ def budget(*, env: str, out: str, algos=("sac", "rs_sac"), seeds=(0, 1, 2), over
             kw.pop("K", None)
         cfgs[algo] = cfg = make_config(**kw)
         for m in milestones:
-            milestone_chunk(cfg, m)          # every milestone checked before anything trains
+            milestone_chunk(cfg, m)
+    return cfgs
+
+
+def budget(*, env: str, out: str, algos=("sac", "rs_sac"), seeds=(0, 1, 2), overrides=None,
+           milestones=MILESTONES, eval_policies: int = 4, episodes: int = 8, grid_mu=None, grid_sigma=None,
+           fixed_mu=None, work_dir=None, checkpoint_every: int = 10, force: bool = False, log=print):
+    """Every (algorithm, seed) whose last milestone piece is missing, trained with milestones
+    (``budget_piece``); ``overrides``: config fields shared by all (``beta``/``K``: RS-SAC only).
+    Returns ``summarise_budget``'s summary."""
+    import envs_mjx
+
+    task = envs_mjx.spec(env)
+    mus = [float(m) for m in (grid_mu or task.eval_mu)]
+    sigmas = [float(s) for s in (grid_sigma or task.eval_sigma)]
+    if eval_policies < 1 or episodes < 1:
+        raise ValueError("--eval-policies and --episodes must be >= 1")
+    milestones = sorted({int(m) for m in milestones})
+    work_dir = work_dir or os.path.join(out, "_runs")
+    cfgs = budget_configs(env, algos, overrides, milestones)
 
     def piece(seed, algo):
         cfg = cfgs[algo]

@@ -1,7 +1,8 @@
-"""``python -m rsjax.study {robustness,ablation-c,inventory,attack}``: parse the flags, call the study."""
+"""``python -m rsjax.study {robustness,ablation-c,inventory,budget,attack}``: parse the flags, call the study."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from rsjax.run import Interrupted, TrainingDiverged
@@ -51,6 +52,9 @@ def main(argv=None):
             q.add_argument("--milestones", type=int, nargs="+", default=list(MILESTONES),
                            help=f"env steps at which the grid is evaluated (default {' '.join(map(str, MILESTONES))})")
             q.add_argument("--checkpoint-every", type=int, default=10, help="chunks between checkpoints (default 10)")
+            q.add_argument("--status", action="store_true",
+                           help="print what the study has and what it still needs (milestones, checkpoints, "
+                                "running processes, env steps left, ETA at the measured rates); train nothing")
         if name == "ablation-c":
             q.add_argument("--reference", default=None,
                            help="a robustness study folder of the same task, steps and grid (e.g. SAC at the same "
@@ -85,6 +89,15 @@ def main(argv=None):
         grid = dict(eval_policies=a.eval_policies, episodes=a.episodes, grid_mu=a.grid_mu, grid_sigma=a.grid_sigma)
         if a.study == "robustness":
             return robustness(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, **grid, **common)
+        if a.study == "budget" and a.status:
+            release_early()
+            from rsjax.study.budget import budget_configs
+            from rsjax.study.budget_status import budget_status, format_status
+            milestones = sorted(set(a.milestones))
+            rows = budget_status(a.out, a.work or os.path.join(a.out, "_runs"),
+                                 budget_configs(a.env, a.algos, overrides, milestones), a.seeds, milestones)
+            print(format_status(rows, f"{a.env} budget study in {a.out}"))
+            return rows
         if a.study == "budget":
             return budget(env=a.env, algos=a.algos, fixed_mu=a.fixed_mu, milestones=a.milestones,
                           checkpoint_every=a.checkpoint_every, **grid, **common)
