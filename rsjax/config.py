@@ -71,7 +71,7 @@ class Config:
     buffer_size: int = param(1_000_000, "replay capacity (allocated: at most the run's env steps)",
                              static=True, low=1)
     target_dtype: str = param("auto", "matmul input precision of the K perturbed target evaluations "
-                              "(float32 accumulation); 'auto': bfloat16 on a GPU, a TPU or a CPU with AMX, "
+                              "(float32 accumulation); 'auto': bfloat16 on a GPU, a TPU or a CPU with AMX or AVX512-BF16, "
                               "float32 elsewhere (rsjax.hardware), resolved when the config is built, so "
                               "config.json and the checkpoint record the resolved dtype", static=True,
                               choices=TARGET_DTYPES)

@@ -1,12 +1,12 @@
 """What the machine at hand does fast: the target dtype ``"auto"`` resolves to (docs/benchmarks.md,
-"The target dtype per machine").
+"The target dtype per machine"), and the machine kind a result records.
 
 bfloat16-input / float32-accumulate matmuls pay only where the hardware multiplies bfloat16
-natively: an accelerator (GPU, TPU) or a CPU with AMX (``amx_bf16`` in /proc/cpuinfo; measured:
-RS-SAC's bare update 10.5 ms in bfloat16 against 20.0 ms in float32). On a CPU without it, XLA
-converts and multiplies in float32 and the conversions cost extra (measured on an AMD EPYC with
-AVX2 only: 33.5 ms against 20.9-27.8 ms), so ``"auto"`` is float32 there. A CPU with AVX512-BF16
-but no AMX has not been measured here and gets float32, the exact choice.
+natively: an accelerator (GPU, TPU), a CPU with AMX (``amx_bf16`` in /proc/cpuinfo; measured:
+RS-SAC's bare update 10.5 ms in bfloat16 against 20.0 ms in float32) or one with AVX512-BF16
+(``avx512_bf16``; measured on an AMD EPYC Zen 4: 12.28 against 16.05 ms). On a CPU with neither,
+XLA converts and multiplies in float32 and the conversions cost extra (measured on an AMD EPYC with
+AVX2 only: 31.70 against 16.96 ms), so ``"auto"`` is float32 there.
 """
 from __future__ import annotations
 
@@ -35,12 +35,41 @@ def auto_target_dtype(backend: str | None = None, flags=None) -> str:
     if backend != "cpu":
         return "bfloat16"
     flags = cpu_flags() if flags is None else flags
-    return "bfloat16" if "amx_bf16" in flags else "float32"
+    return "bfloat16" if BF16_FLAGS & flags else "float32"
+
+
+BF16_FLAGS = frozenset({"amx_bf16", "avx512_bf16"})
+
+
+def cpu_kind(flags=None) -> str:
+    """The CPU's kind as this project's figures name it: AMX, AVX-512 BF16, AVX-512, AVX2 or ?."""
+    flags = cpu_flags() if flags is None else flags
+    return ("AMX" if "amx_bf16" in flags else "AVX-512 BF16" if "avx512_bf16" in flags
+            else "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "?")
+
+
+@functools.lru_cache(maxsize=None)
+def machine() -> dict:
+    """What a result records of the machine that made it: the CPU's model name, family and model
+    numbers and kind (``cpu_kind``), and the core count. Two machines that differ here may train
+    the same seed to different results (other kernels); on one machine training is bit for bit."""
+    info = {}
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                k, _, v = line.partition(":")
+                k = k.strip()
+                if k in ("model name", "cpu family", "model") and k not in info:
+                    info[k] = v.strip()
+                if not line.strip() and info:
+                    break
+    except OSError:
+        pass
+    return {"cpu": info.get("model name", "?"), "family": info.get("cpu family"), "model": info.get("model"),
+            "kind": cpu_kind(), "cores": os.cpu_count()}
 
 
 def describe() -> str:
     """One line: backend, CPU kind and what ``"auto"`` resolves to here."""
     import jax
-    flags = cpu_flags()
-    kind = "AMX" if "amx_bf16" in flags else "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "?"
-    return f"{jax.default_backend()} ({kind}, {os.cpu_count()} cores): target dtype auto = {auto_target_dtype()}"
+    return f"{jax.default_backend()} ({cpu_kind()}, {os.cpu_count()} cores): target dtype auto = {auto_target_dtype()}"

@@ -73,6 +73,30 @@ def test_budget_milestones_equal_short_runs_and_survive_a_lost_run(tmp_path, cap
     assert _piece(out, 1000, "sac")["reproduced"][-1]["bit_equal"] is True
     assert _piece(out, 3000, "sac")["scores"] == scores3k
 
+    # a piece another run made (another machine kind: other kernels, another trajectory), found when a
+    # run restarts past it: moved to superseded/ with the check, this run's policies evaluated in its place
+    from rsjax.study.budget import budget_configs, budget_piece
+    actor = os.path.join(out, "m1k", "sac", "seed0_actor.npz")
+    with np.load(actor) as z:
+        arrs = {k: z[k] for k in z.files}
+    arrs[sorted(arrs)[0]] = arrs[sorted(arrs)[0]] + 1.0
+    np.savez_compressed(actor, **arrs)
+    old = _piece(out, 1000, "sac")
+    milestones = (1000, 2000, 3000)
+    cfg = budget_configs("point_acc", ("sac",), dict(KW, total_steps=3000), milestones)["sac"]
+    capsys.readouterr()
+    budget_piece(cfg, 0, out, os.path.join(out, "_runs"), milestones=milestones, eval_policies=2, episodes=2,
+                 mus=GRID["grid_mu"], sigmas=GRID["grid_sigma"], algos=("sac",), seeds=(0,))
+    said = capsys.readouterr().out
+    assert "at 1k] the run's policy differs from the committed piece" in said and "at 2k]" not in said
+    moved = json.load(open(os.path.join(out, "superseded", "m1k", "sac", "seed0.json")))
+    assert moved["superseded"]["bit_equal"] is False and moved["scores"] == old["scores"]
+    assert os.path.exists(os.path.join(out, "superseded", "m1k", "sac", "seed0_actor.npz"))
+    new = _piece(out, 1000, "sac")
+    assert new["supersedes"] == os.path.join("superseded", "m1k", "sac", "seed0.json")
+    assert new["scores"] == old["scores"] and "reproduced" not in new and new["machine"]["kind"]
+    assert _piece(out, 2000, "sac")["reproduced"][-1]["bit_equal"] is True      # untouched
+
 
 def test_budget_refuses_a_milestone_that_is_not_a_chunk_end():
     from rsjax.config import make_config

@@ -138,6 +138,7 @@ def test_auto_target_dtype_is_resolved_and_a_resume_keeps_the_recorded_one(tmp_p
     from rsjax.hardware import auto_target_dtype
     from rsjax.run import load_run_config
     assert auto_target_dtype("cpu", frozenset({"avx2", "fma", "avx512f"})) == "float32"
+    assert auto_target_dtype("cpu", frozenset({"avx2", "avx512f", "avx512_bf16"})) == "bfloat16"
     assert auto_target_dtype("cpu", frozenset({"avx2", "amx_tile", "amx_bf16"})) == "bfloat16"
     assert auto_target_dtype("gpu") == "bfloat16" and auto_target_dtype("tpu") == "bfloat16"
     here = auto_target_dtype()

@@ -10,9 +10,12 @@ written as one at once, so a lost run keeps its earlier milestones::
 
 Each ``OUT/m{M/1000}k`` is therefore a robustness study folder (its summary and figures are
 rewritten after every piece; ``python -m rsjax.study attack --out OUT/m1000k`` attacks it). A
-milestone whose piece already exists is not evaluated again: the run's policy there is compared
-with the piece's actor, bit for bit, and the result appended to the piece's ``reproduced`` list
-(training is deterministic, so a restarted run of the same seed must reproduce it). After every
+milestone whose piece already exists is compared with the run's policy there, bit for bit. Equal
+(training is deterministic on one machine kind): the piece is kept and the check appended to its
+``reproduced`` list. Different (another machine kind or code trained the piece: other kernels,
+other rounding, another trajectory from the first update on): the piece is moved to
+``OUT/superseded/m{M/1000}k/ALGO/`` with the check, and this run's policies are evaluated in its
+place, so each seed's milestones are always one run's. After every
 piece ``OUT/budget.json``/``budget.csv``/``budget.png`` are rewritten: per algorithm, the grid
 average and the mean of the largest-sigma column against env steps (mean over seeds, each seed a dot).
 """
@@ -24,6 +27,7 @@ import re
 import numpy as np
 
 from rsjax import io
+from rsjax.hardware import machine
 from rsjax.study.common import finished_piece, git_commit, run_pieces, train_piece
 from rsjax.study.robustness import algo_rank, grid_piece, grid_settings, save_policy, summarise_robustness
 from rsjax.study.verdict import about_equal, above
@@ -53,6 +57,25 @@ def milestone_chunk(cfg, steps: int) -> int:
     return learn // per
 
 
+def _kind(m) -> str:
+    return f"{m['cpu']} {m['kind']} (family {m['family']}, model {m['model']})" if m else "an unrecorded machine"
+
+
+def _supersede(out: str, path: str, rec: dict, check: dict) -> str:
+    """Move the piece ``path`` (and its actor) to ``OUT/superseded/`` with ``check`` recorded in it;
+    the new path (``seedS_N.json`` where a piece of that seed was superseded before)."""
+    rel = os.path.relpath(path, out)
+    base = os.path.join(out, "superseded", rel)[:-len(".json")]
+    n, dest = 1, base + ".json"
+    while os.path.exists(dest):
+        n, dest = n + 1, f"{base}_{n + 1}.json"
+    os.makedirs(os.path.dirname(dest), exist_ok=True)
+    io.write_json(dest, dict(rec, superseded=check), indent=None)
+    os.replace(path.replace(".json", "_actor.npz"), dest.replace(".json", "_actor.npz"))
+    os.remove(path)
+    return dest
+
+
 def _same_actor(a_path: str, b_path: str):
     """(bit-equal, max |difference|) of two saved actors."""
     with np.load(a_path) as a, np.load(b_path) as b:
@@ -78,23 +101,34 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
     expect = lambda c: dict(grid_settings(mus, sigmas, episodes, eval_policies, cfg),  # noqa: E731
                             kept_policies=len(windows[c]), env_steps=at[c])
 
+    def own(c):         # (bit-equal, max |diff|) of the run's policy at chunk c and the committed piece's
+        return _same_actor(os.path.join(snap_dir, f"chunk{c:05d}.npz"), path_of(c).replace(".json", "_actor.npz"))
+
     def milestone(c):
         path, label = path_of(c), f" at {at[c] // 1000}k"
+        extra = {"env_steps": at[c]}
         if finished_piece(path, cfg, expect(c)):
-            same, diff = _same_actor(os.path.join(snap_dir, f"chunk{c:05d}.npz"), path.replace(".json", "_actor.npz"))
+            same, diff = own(c)
             rec = io.read_json(path)
-            rec.setdefault("reproduced", []).append({"bit_equal": same, "max_abs_diff": diff,
-                                                     "commit": git_commit()})
-            io.write_json(path, rec, indent=None)
-            log(f"[{cfg.env} {cfg.algo} seed {seed}{label}] the run's policy "
-                + ("reproduces the committed piece bit for bit" if same else
-                   f"DIFFERS from the committed piece (max |diff| {diff:.3g}): training was not deterministic")
-                + f" ({path}; not evaluated again)")
-            return
+            check = {"bit_equal": same, "max_abs_diff": diff, "commit": git_commit(), "machine": machine()}
+            head = f"[{cfg.env} {cfg.algo} seed {seed}{label}] the run's policy"
+            if same:
+                rec.setdefault("reproduced", []).append(check)
+                io.write_json(path, rec, indent=None)
+                log(f"{head} reproduces the committed piece bit for bit ({path}; not evaluated again)")
+                return
+            old = _supersede(out, path, rec, check)
+            why = ("on the same machine kind and code: training was not deterministic"
+                   if rec.get("machine") == machine() and rec.get("commit") == check["commit"] else
+                   f"made on {_kind(rec.get('machine'))} at {rec.get('commit')}, this run on {_kind(machine())} "
+                   f"at {check['commit']}")
+            log(f"{head} differs from the committed piece (max |diff| {diff:.3g}; {why}): it is moved to {old} "
+                "and this run's policies are evaluated in its place")
+            extra["supersedes"] = os.path.relpath(old, out)
         rows = read_metrics(os.path.join(run_dir, "metrics.jsonl"), c, log=lambda *_: None)
         grid_piece(cfg, seed, path, snap_dir, windows[c], rows, episodes=episodes, mus=mus, sigmas=sigmas,
                    eval_seed=eval_seed, train_s=sum(r.get("chunk_s", 0.0) for r in rows), label=label,
-                   extra={"env_steps": at[c]}, log=log)
+                   extra=extra, log=log)
         summarise_robustness(milestone_dir(out, at[c]), cfg.env, algos, seeds, fixed_mu, log=lambda *_: None)
         summarise_budget(out, cfg.env, log=lambda *_: None)
 
@@ -102,8 +136,9 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
         import shutil
         shutil.rmtree(run_dir)
     done = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) or 0
-    for c in sorted(at):            # passed in an earlier process whose piece was not written (killed meanwhile)
-        if c <= done and not os.path.exists(path_of(c)):
+    for c in sorted(at):            # passed in an earlier process whose piece was not written (killed
+        # meanwhile), or whose piece is another run's (a restarted run's older process logged the mismatch)
+        if c <= done and (not os.path.exists(path_of(c)) or not own(c)[0]):
             milestone(c)
 
     def on_chunk(i, ts):

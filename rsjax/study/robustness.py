@@ -13,6 +13,7 @@ import numpy as np
 
 from rsjax import io
 from rsjax.config import make_config, to_dict
+from rsjax.hardware import machine
 from rsjax.monitor import events, write_scalars
 from rsjax.study.common import curve_of, git_commit, run_pieces, score_fn, train_piece, with_finished
 from rsjax.study.report import summary_table
@@ -55,7 +56,8 @@ def grid_piece(cfg, seed: int, piece_path: str, snap_dir: str, chunks, rows, *, 
              "kept_policies": len(chunks), "kept_chunks": list(chunks),
              "episodes": int(episodes), "eval_seed": int(eval_seed), "curve": curve_of(rows),
              "config": to_dict(cfg), "train_wall_s": round(train_s, 1), "eval_wall_s": round(eval_s, 1),
-             **(extra or {}), "commit": git_commit(), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
+             **(extra or {}), "commit": git_commit(), "machine": machine(),
+             "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
     os.makedirs(os.path.dirname(piece_path), exist_ok=True)
     np.savez_compressed(piece_path.replace(".json", "_actor.npz"), *jax.tree_util.tree_leaves(snaps[-1]))
     io.write_json(piece_path, piece, indent=None)
