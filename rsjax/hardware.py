@@ -28,7 +28,8 @@ def cpu_flags() -> frozenset:
 
 
 def auto_target_dtype(backend: str | None = None, flags=None) -> str:
-    """``"bfloat16"`` on an accelerator or a CPU with AMX, else ``"float32"`` (module doc)."""
+    """``"bfloat16"`` on an accelerator or a CPU with AMX or AVX512-BF16 (``BF16_FLAGS``), else
+    ``"float32"`` (module doc)."""
     if backend is None:
         import jax
         backend = jax.default_backend()

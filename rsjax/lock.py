@@ -28,10 +28,23 @@ def _holder(path):
         return None
 
 
+def _started(pid: int):
+    """When process ``pid`` started (epoch seconds, from /proc), None where that cannot be read."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            ticks = int(f.read().rsplit(")", 1)[1].split()[19])      # field 22, starttime
+        with open("/proc/stat") as f:
+            boot = next(int(line.split()[1]) for line in f if line.startswith("btime"))
+        return boot + ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
 def live_holder(path: str):
     """The pid of the live process on this host that holds the lock file ``path``, read from its
-    holder file without touching the lock; None if none (a holder file left by a killed process
-    names a dead pid, and one from another host cannot be checked from here)."""
+    holder file without touching the lock; None if none: the holder file was left by a killed
+    process (its pid is gone, or now belongs to a process started after the lock was taken) or
+    names another host, which cannot be checked from here."""
     h = _holder(path + ".json")
     try:
         pid = int(h["pid"])
@@ -45,7 +58,12 @@ def live_holder(path: str):
         return None
     except PermissionError:          # alive, another user's
         pass
-    return pid
+    try:
+        since = time.mktime(time.strptime(h.get("since", ""), "%Y-%m-%d %H:%M:%S"))
+    except (TypeError, ValueError, OverflowError):
+        return pid
+    started = _started(pid)
+    return None if started is not None and started > since + 2 else pid     # a reused pid
 
 
 def _describe(h) -> str:

@@ -96,6 +96,20 @@ def test_budget_milestones_equal_short_runs_and_survive_a_lost_run(tmp_path, cap
     assert new["supersedes"] == os.path.join("superseded", "m1k", "sac", "seed0.json")
     assert new["scores"] == old["scores"] and "reproduced" not in new and new["machine"]["kind"]
     assert _piece(out, 2000, "sac")["reproduced"][-1]["bit_equal"] is True      # untouched
+    # killed after moving a differing piece away, before writing its successor: the next start evaluates
+    # it and still links the superseded one; a second superseded piece of a seed is seed0_2
+    os.remove(os.path.join(out, "m1k", "sac", "seed0.json"))
+    budget_piece(cfg, 0, out, os.path.join(out, "_runs"), milestones=milestones, eval_policies=2, episodes=2,
+                 mus=GRID["grid_mu"], sigmas=GRID["grid_sigma"], algos=("sac",), seeds=(0,))
+    assert _piece(out, 1000, "sac")["supersedes"] == os.path.join("superseded", "m1k", "sac", "seed0.json")
+    open(os.path.join(out, "m1k", "sac", "seed0_attack.json"), "w").write("{}")
+    os.remove(os.path.join(out, "m1k", "sac", "seed0_actor.npz"))         # a piece without its actor differs
+    budget_piece(cfg, 0, out, os.path.join(out, "_runs"), milestones=milestones, eval_policies=2, episodes=2,
+                 mus=GRID["grid_mu"], sigmas=GRID["grid_sigma"], algos=("sac",), seeds=(0,))
+    second = os.path.join(out, "superseded", "m1k", "sac", "seed0_2")
+    assert os.path.exists(second + ".json") and os.path.exists(second + "_attack.json")
+    assert not os.path.exists(os.path.join(out, "m1k", "sac", "seed0_attack.json"))
+    assert _piece(out, 1000, "sac")["supersedes"] == os.path.relpath(second + ".json", out)
 
 
 def test_budget_refuses_a_milestone_that_is_not_a_chunk_end():
@@ -129,6 +143,7 @@ def test_budget_status_reads_pieces_checkpoints_locks_and_rates(tmp_path, capsys
     (a dead one's file ignored), env steps left and the ETA at the run's rate, else the latest piece's."""
     import socket
     import subprocess
+    import time
 
     from rsjax.study.cli import main
 
@@ -143,11 +158,18 @@ def test_budget_status_reads_pieces_checkpoints_locks_and_rates(tmp_path, capsys
     put(out / "m3k/sac/seed0.json", {"env_steps": 3000, "train_wall_s": 30.0})
     run = work / "rs_sac_seed0"
     put(run / "checkpoints/8/rsjax_manifest.json", {"files": {}})
-    (run / "metrics.jsonl").write_text("".join(json.dumps({"chunk": c, "chunk_s": 2.5}) + "\n" for c in range(1, 9)))
-    put(out / "m3k/rs_sac/seed1.lock.json", {"pid": os.getpid(), "host": socket.gethostname(), "since": "now"})
+    # chunks 1-8 in two processes (wall_s restarts at chunk 5): each one's first chunk compiled, left out
+    (run / "metrics.jsonl").write_text("".join(
+        json.dumps({"chunk": c, "chunk_s": 60.0 if c in (1, 5) else 2.5, "wall_s": 100.0 + 10 * (c - 1 if c < 5 else c - 5)})
+        + "\n" for c in range(1, 9)))
+    now = time.strftime("%Y-%m-%d %H:%M:%S")
+    put(out / "m3k/rs_sac/seed1.lock.json", {"pid": os.getpid(), "host": socket.gethostname(), "since": now})
     dead = subprocess.Popen(["true"])
     dead.wait()
-    put(out / "m3k/sac/seed1.lock.json", {"pid": dead.pid, "host": socket.gethostname(), "since": "then"})
+    put(out / "m3k/sac/seed1.lock.json", {"pid": dead.pid, "host": socket.gethostname(), "since": now})
+    # a live pid that was reused: this process started after the lock was taken
+    put(out / "m3k/sac/seed0.lock.json", {"pid": os.getpid(), "host": socket.gethostname(),
+                                          "since": "2001-01-01 00:00:00"})
 
     rows = main(["budget", "--status", "--env", "point_acc", "--algos", "rs_sac", "sac", "--seeds", "0", "1",
                  "--steps", "3000", "--learning-starts", "500", "--chunk-steps", "250",
@@ -160,7 +182,7 @@ def test_budget_status_reads_pieces_checkpoints_locks_and_rates(tmp_path, capsys
     r = by["rs_sac", 1]       # held by this live process; no run folder: the rate of rs_sac's latest piece
     assert r["running"] == os.getpid() and r["left"] == 3000 and r["committed"] == []
     assert r["rate"] == pytest.approx(50.0) and r["rate_from"] == "piece" and r["eta_s"] == pytest.approx(60.0)
-    assert by["sac", 0]["left"] == 0 and by["sac", 0]["eta_s"] == 0.0
+    assert by["sac", 0]["left"] == 0 and by["sac", 0]["eta_s"] == 0.0 and by["sac", 0]["running"] is None
     assert by["sac", 1]["running"] is None and by["sac", 1]["rate"] == pytest.approx(100.0)
     text = capsys.readouterr().out
     assert "1k= 2k!" in text and f"running {os.getpid()}" in text and "stopped" in text and "not started" in text

@@ -61,19 +61,41 @@ def _kind(m) -> str:
     return f"{m['cpu']} {m['kind']} (family {m['family']}, model {m['model']})" if m else "an unrecorded machine"
 
 
+def _superseded_stems(out: str, path: str):
+    """(folder under ``OUT/superseded/`` for the piece ``path``, its stem, the stem of the N-th piece
+    superseded there: ``seedS``, ``seedS_2``, ...)."""
+    folder, name = os.path.split(path)
+    return os.path.join(out, "superseded", os.path.relpath(folder, out)), name[:-len(".json")], \
+        lambda stem, n: stem if n == 1 else f"{stem}_{n}"
+
+
 def _supersede(out: str, path: str, rec: dict, check: dict) -> str:
-    """Move the piece ``path`` (and its actor) to ``OUT/superseded/`` with ``check`` recorded in it;
-    the new path (``seedS_N.json`` where a piece of that seed was superseded before)."""
-    rel = os.path.relpath(path, out)
-    base = os.path.join(out, "superseded", rel)[:-len(".json")]
-    n, dest = 1, base + ".json"
-    while os.path.exists(dest):
-        n, dest = n + 1, f"{base}_{n + 1}.json"
-    os.makedirs(os.path.dirname(dest), exist_ok=True)
+    """Move the piece ``path`` and its files (``seedS_actor.npz``, ``seedS_attack.json``, ...) to
+    ``OUT/superseded/``, ``check`` recorded in it; the new path (``seedS_N.json`` where a piece of
+    that seed was superseded before). A kill in between leaves the piece or a copy, never neither."""
+    dest_dir, stem, nth = _superseded_stems(out, path)
+    n = 1
+    while any(f.startswith(nth(stem, n) + ".") or f.startswith(nth(stem, n) + "_actor")
+              for f in (os.listdir(dest_dir) if os.path.isdir(dest_dir) else ())):
+        n += 1
+    os.makedirs(dest_dir, exist_ok=True)
+    dest = os.path.join(dest_dir, nth(stem, n) + ".json")
     io.write_json(dest, dict(rec, superseded=check), indent=None)
-    os.replace(path.replace(".json", "_actor.npz"), dest.replace(".json", "_actor.npz"))
+    folder = os.path.dirname(path)
+    for f in sorted(os.listdir(folder)):
+        if f.startswith(stem + "_"):
+            os.replace(os.path.join(folder, f), os.path.join(dest_dir, nth(stem, n) + f[len(stem):]))
     os.remove(path)
     return dest
+
+
+def _last_superseded(out: str, path: str):
+    """The latest piece superseded from ``path``'s place, or None."""
+    dest_dir, stem, nth = _superseded_stems(out, path)
+    found, n = None, 1
+    while os.path.exists(os.path.join(dest_dir, nth(stem, n) + ".json")):
+        found, n = os.path.join(dest_dir, nth(stem, n) + ".json"), n + 1
+    return found
 
 
 def _same_actor(a_path: str, b_path: str):
@@ -101,14 +123,19 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
     expect = lambda c: dict(grid_settings(mus, sigmas, episodes, eval_policies, cfg),  # noqa: E731
                             kept_policies=len(windows[c]), env_steps=at[c])
 
-    def own(c):         # (bit-equal, max |diff|) of the run's policy at chunk c and the committed piece's
-        return _same_actor(os.path.join(snap_dir, f"chunk{c:05d}.npz"), path_of(c).replace(".json", "_actor.npz"))
+    def own(c):
+        """(bit-equal, max |diff|) of the run's policy at chunk c and the committed piece's actor
+        (none: (False, inf)); None where the run's snapshot is gone and it cannot say."""
+        snap, actor = os.path.join(snap_dir, f"chunk{c:05d}.npz"), path_of(c).replace(".json", "_actor.npz")
+        if not os.path.exists(snap):
+            return None
+        return _same_actor(snap, actor) if os.path.exists(actor) else (False, float("inf"))
 
     def milestone(c):
         path, label = path_of(c), f" at {at[c] // 1000}k"
         extra = {"env_steps": at[c]}
         if finished_piece(path, cfg, expect(c)):
-            same, diff = own(c)
+            same, diff = own(c) or (False, float("inf"))
             rec = io.read_json(path)
             check = {"bit_equal": same, "max_abs_diff": diff, "commit": git_commit(), "machine": machine()}
             head = f"[{cfg.env} {cfg.algo} seed {seed}{label}] the run's policy"
@@ -125,6 +152,8 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
             log(f"{head} differs from the committed piece (max |diff| {diff:.3g}; {why}): it is moved to {old} "
                 "and this run's policies are evaluated in its place")
             extra["supersedes"] = os.path.relpath(old, out)
+        elif _last_superseded(out, path):      # killed after moving it, before this piece was written
+            extra["supersedes"] = os.path.relpath(_last_superseded(out, path), out)
         rows = read_metrics(os.path.join(run_dir, "metrics.jsonl"), c, log=lambda *_: None)
         grid_piece(cfg, seed, path, snap_dir, windows[c], rows, episodes=episodes, mus=mus, sigmas=sigmas,
                    eval_seed=eval_seed, train_s=sum(r.get("chunk_s", 0.0) for r in rows), label=label,
@@ -138,8 +167,8 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
     done = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) or 0
     for c in sorted(at):            # passed in an earlier process whose piece was not written (killed
         # meanwhile), or whose piece is another run's (a restarted run's older process logged the mismatch)
-        if c <= done and (not os.path.exists(path_of(c)) or not own(c)[0]):
-            milestone(c)
+        if c <= done and (not os.path.exists(path_of(c)) or not (own(c) or (True,))[0]):
+            milestone(c)            # (own None: the snapshot is gone, the piece is kept)
 
     def on_chunk(i, ts):
         if i + 1 in kept:

@@ -21,24 +21,27 @@ RATE_CHUNKS = 20
 
 
 def _run_rate(metrics_path: str, steps_per_chunk: int):
-    """(env steps/s of the last ``RATE_CHUNKS`` chunks or None, the last chunk logged or 0)."""
+    """(env steps/s of the last ``RATE_CHUNKS`` chunks or None, the last chunk logged or 0). The
+    first chunk of each process (its ``wall_s`` restarts) is left out: it includes compiling."""
     rows = []
     if os.path.exists(metrics_path):
         with open(metrics_path, errors="replace") as f:
             for line in f:
                 try:
                     row = json.loads(line)
-                    rows.append((int(row["chunk"]), float(row["chunk_s"])))
+                    rows.append((int(row["chunk"]), float(row["chunk_s"]), float(row["wall_s"])))
                 except (ValueError, KeyError, TypeError):
                     continue
-    last = max((c for c, _ in rows), default=0)
-    secs = [s for _, s in rows[-RATE_CHUNKS:] if s > 0]
+    last = max((c for c, _, _ in rows), default=0)
+    steady = [s for i, (_, s, w) in enumerate(rows) if i and w > rows[i - 1][2] and s > 0]
+    secs = steady[-RATE_CHUNKS:]
     return (steps_per_chunk * len(secs) / sum(secs) if secs else None), last
 
 
 def budget_status(out: str, work_dir: str, cfgs: dict, seeds, milestones) -> list:
     """One dict per (algorithm in ``cfgs``, seed): ``committed`` (milestone env steps with a piece),
-    ``reproduced`` / ``differs`` (those a restarted run matched bit for bit / did not),
+    ``reproduced`` / ``differs`` (those a restarted run matched bit for bit / did not, and so
+    re-evaluated: ``supersedes`` in the piece),
     ``checkpoint`` (env steps of the run folder's latest checkpoint, 0 if none), ``running`` (pid or
     None), ``now`` (env steps logged by the running process, else ``checkpoint``), ``rate`` (env steps/s, module doc), ``rate_from``, ``left`` (env steps still to train),
     ``eta_s``."""
@@ -64,10 +67,11 @@ def budget_status(out: str, work_dir: str, cfgs: dict, seeds, milestones) -> lis
                 if not os.path.exists(p):
                     continue
                 committed.append(m)
-                rep = io.read_json(p).get("reproduced", [])
+                rec = io.read_json(p)
+                rep = rec.get("reproduced", [])
                 if rep and all(r["bit_equal"] for r in rep):
                     reproduced.append(m)
-                elif rep:
+                elif rep or rec.get("supersedes"):       # (a piece now supersedes a differing one)
                     differs.append(m)
             run_dir = os.path.join(work_dir, f"{algo}_seed{seed}")
             chunk = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) or 0
@@ -89,7 +93,7 @@ def format_status(rows, title: str) -> str:
     """The rows as a table, one line per run, and the env steps left per algorithm."""
     from rsjax.run import fmt_time
 
-    k = lambda m: f"{m // 1000}k"  # noqa: E731
+    k = lambda m: f"{m / 1000:g}k" if m % 1000 else f"{m // 1000}k"  # noqa: E731
     lines = [f"{title}", f"{'algo':<8} {'seed':>4}  {'committed milestones':<28} {'at':>6} {'checkpoint':>10}  "
              f"{'state':<14} {'rate/s':>7}  {'left':>6}  ETA"]
     for r in rows:
@@ -106,6 +110,7 @@ def format_status(rows, title: str) -> str:
         left[r["algo"]] = left.get(r["algo"], 0) + r["left"]
     lines.append("left: " + ", ".join(f"{a} {f'{n / 1e6:.2f}M' if n >= 1e6 else f'{n / 1000:g}k'} env steps"
                                       for a, n in left.items()))
-    lines.append("(milestone= reproduced bit for bit by a restarted run, ! differed; rate/s from the run's last "
-                 f"{RATE_CHUNKS} chunks, * from the latest committed piece; ETA of each run at its rate)")
+    lines.append("(milestone= reproduced bit for bit by a restarted run, ! differed from an earlier run's piece; rate/s "
+                 f"from the run's last {RATE_CHUNKS} chunks, * from the latest committed piece; ETA of each run at "
+                 "its rate, training only: each milestone's grid adds ~1-3 min)")
     return "\n".join(lines)
