@@ -202,6 +202,11 @@ def attack_curve(curves, path, title=""):
     plt.close(fig)
 
 
+def _count(ns) -> str:
+    """Seed counts as a legend says them: 3, or 2-3 where milestones differ."""
+    return f"{ns[0]}" if len(ns) == 1 else f"{ns[0]}-{ns[-1]}"
+
+
 def budget_figure(summary, path, title=""):
     """Robustness against budget (``rsjax.study.budget``): the grid average and the largest-sigma
     column mean against env steps, a line per algorithm (mean over seeds), each seed a dot."""
@@ -213,7 +218,7 @@ def budget_figure(summary, path, title=""):
             color = f"C{n}"
             steps = np.asarray([m["env_steps"] for m in ms]) / 1e3
             ax.plot(steps, [m[f"{key}_mean"] for m in ms], marker="o", color=color,
-                    label=f"{algo} ({max(len(m['seeds']) for m in ms)} seeds)")
+                    label=f"{algo} ({_count(sorted({len(m['seeds']) for m in ms}))} seeds)")
             for s, m in zip(steps, ms):
                 ax.scatter([s] * len(m["seeds"]), m[f"{key}_per_seed"], s=12, color=color, alpha=0.45)
         ax.set_xlabel("env steps (thousands)")
