@@ -152,8 +152,8 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
             log(f"{head} differs from the committed piece (max |diff| {diff:.3g}; {why}): it is moved to {old} "
                 "and this run's policies are evaluated in its place")
             extra["supersedes"] = os.path.relpath(old, out)
-        elif _last_superseded(out, path):      # killed after moving it, before this piece was written
-            extra["supersedes"] = os.path.relpath(_last_superseded(out, path), out)
+        elif prev := _last_superseded(out, path):      # killed after moving it, before this piece was written
+            extra["supersedes"] = os.path.relpath(prev, out)
         rows = read_metrics(os.path.join(run_dir, "metrics.jsonl"), c, log=lambda *_: None)
         grid_piece(cfg, seed, path, snap_dir, windows[c], rows, episodes=episodes, mus=mus, sigmas=sigmas,
                    eval_seed=eval_seed, train_s=sum(r.get("chunk_s", 0.0) for r in rows), label=label,
@@ -165,10 +165,11 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
         import shutil
         shutil.rmtree(run_dir)
     done = checkpoint.latest_step(os.path.join(run_dir, "checkpoints")) or 0
-    for c in sorted(at):            # passed in an earlier process whose piece was not written (killed
-        # meanwhile), or whose piece is another run's (a restarted run's older process logged the mismatch)
-        if c <= done and (not os.path.exists(path_of(c)) or not (own(c) or (True,))[0]):
-            milestone(c)            # (own None: the snapshot is gone, the piece is kept)
+    for c in sorted(c for c in at if c <= done):
+        if not os.path.exists(path_of(c)):
+            milestone(c)            # passed in an earlier process, its piece not written (killed meanwhile)
+        elif (o := own(c)) is not None and not o[0]:
+            milestone(c)            # another run's piece (None: this run's snapshot is gone; kept)
 
     def on_chunk(i, ts):
         if i + 1 in kept:

@@ -10,7 +10,6 @@ that of the run at that rate, not of the study: runs that share the cores share 
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 
@@ -23,15 +22,10 @@ RATE_CHUNKS = 20
 def _run_rate(metrics_path: str, steps_per_chunk: int):
     """(env steps/s of the last ``RATE_CHUNKS`` chunks or None, the last chunk logged or 0). The
     first chunk of each process (its ``wall_s`` restarts) is left out: it includes compiling."""
-    rows = []
-    if os.path.exists(metrics_path):
-        with open(metrics_path, errors="replace") as f:
-            for line in f:
-                try:
-                    row = json.loads(line)
-                    rows.append((int(row["chunk"]), float(row["chunk_s"]), float(row["wall_s"])))
-                except (ValueError, KeyError, TypeError):
-                    continue
+    from rsjax.run import read_metrics
+
+    rows = [(r["chunk"], r["chunk_s"], r["wall_s"]) for r in read_metrics(metrics_path, math.inf, log=lambda *_: None)
+            if "chunk_s" in r and "wall_s" in r]
     last = max((c for c, _, _ in rows), default=0)
     steady = [s for i, (_, s, w) in enumerate(rows) if i and w > rows[i - 1][2] and s > 0]
     secs = steady[-RATE_CHUNKS:]
@@ -43,8 +37,8 @@ def budget_status(out: str, work_dir: str, cfgs: dict, seeds, milestones) -> lis
     ``reproduced`` / ``differs`` (those a restarted run matched bit for bit / did not, and so
     re-evaluated: ``supersedes`` in the piece),
     ``checkpoint`` (env steps of the run folder's latest checkpoint, 0 if none), ``running`` (pid or
-    None), ``now`` (env steps logged by the running process, else ``checkpoint``), ``rate`` (env steps/s, module doc), ``rate_from``, ``left`` (env steps still to train),
-    ``eta_s``."""
+    None), ``now`` (env steps logged by the running process, else ``checkpoint``), ``rate`` (env
+    steps/s, module doc), ``rate_from``, ``left`` (env steps still to train), ``eta_s``."""
     from rsjax import checkpoint
     from rsjax.study.budget import milestone_dir
 
