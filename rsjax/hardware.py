@@ -52,8 +52,9 @@ def cpu_kind(flags=None) -> str:
 @functools.lru_cache(maxsize=None)
 def machine() -> dict:
     """What a result records of the machine that made it: the CPU's model name, family and model
-    numbers and kind (``cpu_kind``), and the core count. Two machines that differ here may train
-    the same seed to different results (other kernels); on one machine training is bit for bit."""
+    numbers and kind (``cpu_kind``), and the cores this process may use (its affinity: what XLA's
+    thread pool is sized by). Two machines that differ in kind, family, model or cores may train
+    the same seed to different results (``same_numerics``); on one they train it bit for bit."""
     info = {}
     try:
         with open("/proc/cpuinfo") as f:
@@ -67,10 +68,27 @@ def machine() -> dict:
     except OSError:
         pass
     return {"cpu": info.get("model name", "?"), "family": info.get("cpu family"), "model": info.get("model"),
-            "kind": cpu_kind(), "cores": os.cpu_count()}
+            "kind": cpu_kind(), "cores": usable_cores()}
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (``taskset`` narrows it), else the machine's count."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def same_numerics(a: dict, b: dict) -> bool:
+    """Whether two ``machine()`` records train a seed to the same bits, as far as measured: the
+    same CPU family, model and kind and the same usable cores. Measured (docs/reliability.md):
+    another CPU kind differs from the first update; the same machine with the process pinned to
+    one of its two cores differs from the first chunk of updates."""
+    keys = ("family", "model", "kind", "cores")
+    return all(a.get(k) == b.get(k) for k in keys)
 
 
 def describe() -> str:
     """One line: backend, CPU kind and what ``"auto"`` resolves to here."""
     import jax
-    return f"{jax.default_backend()} ({cpu_kind()}, {os.cpu_count()} cores): target dtype auto = {auto_target_dtype()}"
+    return f"{jax.default_backend()} ({cpu_kind()}, {usable_cores()} cores): target dtype auto = {auto_target_dtype()}"

@@ -8,7 +8,7 @@ progress line, appends to ``metrics.jsonl`` (flushed every chunk), checks the
 losses for NaN/inf and writes orbax checkpoints of the full train state. A run
 folder holds::
 
-    config.json          the config, the seed, the replay capacity allocated
+    config.json          the config, the seed, the replay capacity allocated, the machine
     metrics.jsonl        one line per chunk (strict JSON)
     learning_curve.png   return, critic loss, alpha and mean Q against env steps
     checkpoints/         orbax checkpoints (latest two kept)
@@ -36,7 +36,7 @@ from rsjax.monitor import Monitor
 from rsjax.watchdog import Watchdog
 from rsjax.signals import stop_on_signals
 from rsjax.config import STATIC_FIELDS, Config, from_dict, resolve, to_dict, validate
-from rsjax.hardware import auto_target_dtype
+from rsjax.hardware import auto_target_dtype, machine, same_numerics
 from rsjax.train import Trainer, make_train
 
 _PROGRAMS: collections.OrderedDict = collections.OrderedDict()
@@ -165,6 +165,11 @@ def _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, q
         ts = _restore(out_dir, init, cfg, seed, log)
         start = int(ts.chunk)
         rows = read_metrics(metrics_path, start, log)
+        started_on, here_on = io.read_json(os.path.join(out_dir, "config.json")).get("machine"), machine()
+        if started_on and not same_numerics(started_on, here_on):
+            say(f"note: {out_dir} started on {started_on['kind']} ({started_on['cores']} cores), this machine is "
+                f"{here_on['kind']} ({here_on['cores']} cores): from here it is not bit for bit the "
+                f"uninterrupted run (docs/reliability.md)")
         here = auto_target_dtype()
         if cfg.robust and cfg.target_dtype != here:
             say(f"note: {out_dir} trains with target dtype {cfg.target_dtype} (recorded); this machine's "
@@ -179,7 +184,8 @@ def _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, q
             raise checkpoint.CheckpointError(
                 f"{out_dir} already holds checkpoints; use --resume to continue it or a new --out")
         io.write_json(os.path.join(out_dir, "config.json"),
-                      {"config": to_dict(cfg), "seed": int(seed), "buffer_capacity": train.capacity})
+                      {"config": to_dict(cfg), "seed": int(seed), "buffer_capacity": train.capacity,
+                       "machine": machine()})
         # committed to the device like a restored state, so both reuse one chunk program
         ts = jax.block_until_ready(jax.device_put(init(jax.random.PRNGKey(seed)), jax.devices()[0]))  # timed below
         start, rows = 0, []

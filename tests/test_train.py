@@ -159,6 +159,27 @@ def test_auto_target_dtype_is_resolved_and_a_resume_keeps_the_recorded_one(tmp_p
     assert len(notes) == 1 and f"target dtype {other} (recorded)" in notes[0] and f"'auto' is {here}" in notes[0]
 
 
+def test_a_resume_on_other_numerics_says_so(tmp_path, small_kwargs):
+    from rsjax.hardware import machine, same_numerics
+    from rsjax.run import load_run_config
+    here = machine()
+    assert same_numerics(here, dict(here, cpu="renamed")) and not same_numerics(here, dict(here, cores=99))
+    out = str(tmp_path / "r")
+    run(make_config(**{**small_kwargs, "total_steps": 1500}), out, quiet=True, stop_after_chunks=1)
+    path = os.path.join(out, "config.json")
+    rec = json.load(open(path))
+    assert rec["machine"] == here                       # a run folder records where it started
+    cfg, seed = load_run_config(out)
+    lines = []
+    run(cfg, out, seed, resume=True, log=lines.append, stop_after_chunks=1)
+    assert not [x for x in lines if "bit for bit" in x]             # same machine: no note
+    json.dump(dict(rec, machine=dict(here, kind="AVX2", cores=99)), open(path, "w"))
+    lines = []
+    run(cfg, out, seed, resume=True, log=lines.append)
+    notes = [x for x in lines if "bit for bit" in x]
+    assert len(notes) == 1 and "started on AVX2 (99 cores)" in notes[0] and f"{here['cores']} cores" in notes[0]
+
+
 def test_nan_loss_stops_with_a_clear_error(tmp_path, small_kwargs):
     cfg = make_config(**{**small_kwargs, "critic_lr": 1e30, "actor_lr": 1e30})   # shares SMALL's compile
     with pytest.raises(TrainingDiverged, match="non-finite"):
