@@ -12,7 +12,9 @@ by peer") and ``run_sweep`` raises ``PeerLost``; the command line prints one lin
 process with ``os._exit(PEER_LOST_EXIT)``, skipping JAX's shutdown barrier (which would wait for
 the dead peer and then abort with a C++ stack trace). A peer that stops without dying (hung,
 SIGSTOP) stops sending heartbeats: after ``heartbeat_s`` seconds JAX itself terminates the
-others with its "another task died" message. Tested by ``tests/test_distributed.py``.
+others with its "another task died" message. Before a sweep's first gather every process waits
+at ``barrier`` (gloo's own wait for a late peer is a fixed 30 s, and compile times differ).
+Tested by ``tests/test_distributed.py``.
 """
 from __future__ import annotations
 
@@ -50,6 +52,23 @@ def initialize(coordinator: str, num_processes: int | None = None, process_id: i
     except Exception as e:  # noqa: BLE001 -- JAX raises RuntimeError/ValueError/XlaRuntimeError here
         raise ValueError(f"could not join the sweep at {coordinator} as process {process_id} of "
                          f"{num_processes} within {init_timeout_s}s: {first_line(e)}") from None
+
+
+def barrier(name: str, timeout_s: float = 900.0):
+    """Wait until every process has reached ``name`` (a no-op in one process). The coordination
+    service's barrier, not a collective: gloo gives up creating its communicator when the
+    processes reach their first collective more than 30 s apart (a fixed timeout in XLA's gloo
+    key-value store), which processes compiling at different speeds on a loaded machine do;
+    this barrier waits ``timeout_s``. A peer lost meanwhile raises ``PeerLost``."""
+    if jax.process_count() == 1:
+        return
+    from jax._src import distributed as jax_distributed   # JAX has no public barrier without a collective
+    try:
+        jax_distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))
+    except Exception as e:  # noqa: BLE001 -- XlaRuntimeError: a peer gone, or the barrier timed out
+        raise PeerLost(f"sweep {where()}: the other processes did not reach {name!r} within {timeout_s:.0f}s "
+                       f"({first_line(e)}); another process died or was stopped; nothing of this sweep was "
+                       "written: start every process again") from None
 
 
 def first_line(exc: BaseException) -> str:

@@ -84,7 +84,12 @@ def _gather(tree):
 def _chunk_and_gather(chunk, ts, batched, i, n_runs):
     try:
         ts, m = chunk(ts, batched)
+        if i == 0:              # the first chunk compiled: arrive at gloo's first collective together
+            jax.block_until_ready(m)
+            distributed.barrier("rsjax sweep: first chunk done", timeout_s=900.0)
         return ts, jax.tree_util.tree_map(lambda x: np.asarray(x)[:n_runs], _gather(m))
+    except distributed.PeerLost:
+        raise
     except Exception as e:      # noqa: BLE001 -- only a lost peer is translated; the rest re-raised
         if distributed.is_peer_failure(e):
             raise distributed.PeerLost(

@@ -1,6 +1,7 @@
 """The multi-host path on one machine: two real processes (coordinator on 127.0.0.1, gloo
-collectives) run one `point_acc` sweep and write what the single-process sweep writes; a peer
-killed mid-run gives the survivor one line and a non-zero exit within a bounded time."""
+collectives) run one `point_acc` sweep and write what the single-process sweep writes, one of
+them 35 s late at the first gather; a peer killed mid-run gives the survivor one line and a
+non-zero exit within a bounded time."""
 import json
 import os
 import signal
@@ -26,19 +27,36 @@ def _port():
         return s.getsockname()[1]
 
 
-def _start(args, out, log, **kw):
+# sweep.py whose first chunk takes LATE_S seconds longer (as a slow compile on a loaded machine),
+# so it reaches the first gather late: gloo alone gives up after 30 s (rsjax.distributed.barrier)
+LATE_PEER = """import runpy, sys, time
+import rsjax.sweep as s
+late_s, real = float(sys.argv.pop(1)), s._chunk_and_gather
+def chunk_and_gather(chunk, ts, batched, i, n_runs):
+    if i == 0:
+        time.sleep(late_s)
+    return real(chunk, ts, batched, i, n_runs)
+s._chunk_and_gather = chunk_and_gather
+sys.argv[0] = sys.argv.pop(1)
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def _start(args, out, log, late_s=0.0, **kw):
     env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
     env.pop("XLA_FLAGS", None)
-    return subprocess.Popen([sys.executable, os.path.join(ROOT, "sweep.py"), *SMALL, *args, "--out", out],
+    late = ["-c", LATE_PEER, str(late_s)] if late_s else []
+    return subprocess.Popen([sys.executable, *late, os.path.join(ROOT, "sweep.py"), *SMALL, *args, "--out", out],
                             stdout=log, stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT, **kw)
 
 
-def _pair(tmp_path, steps, name):
+def _pair(tmp_path, steps, name, late_s=0.0):
+    """Two processes of one sweep; process 1 ``late_s`` seconds late at its first gather."""
     port = _port()
     out = str(tmp_path / name)
     logs = [open(tmp_path / f"{name}_{i}.log", "w") for i in range(2)]
     procs = [_start(["--steps", str(steps), "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
-                     "--process-id", str(i)], out, logs[i]) for i in range(2)]
+                     "--process-id", str(i)], out, logs[i], late_s=late_s * i) for i in range(2)]
     return procs, logs, out
 
 
@@ -48,7 +66,7 @@ def _curves(out):
 
 
 def test_two_processes_equal_one(tmp_path):
-    procs, logs, out = _pair(tmp_path, 1000, "two")
+    procs, logs, out = _pair(tmp_path, 1000, "two", late_s=35.0)       # a peer late past gloo's 30 s
     with open(tmp_path / "one.log", "w") as log:
         single = _start(["--steps", "1000"], str(tmp_path / "one"), log)
         assert single.wait(timeout=600) == 0, (tmp_path / "one.log").read_text()[-3000:]
