@@ -167,9 +167,9 @@ def _run(cfg, out_dir, seed, resume, checkpoint_every, stop_after_chunks, log, q
         rows = read_metrics(metrics_path, start, log)
         started_on, here_on = io.read_json(os.path.join(out_dir, "config.json")).get("machine"), machine()
         if started_on and not same_numerics(started_on, here_on):
-            say(f"note: {out_dir} started on {started_on['kind']} ({started_on['cores']} cores), this machine is "
-                f"{here_on['kind']} ({here_on['cores']} cores): from here it is not bit for bit the "
-                f"uninterrupted run (docs/reliability.md)")
+            say(f"note: {out_dir} started on {started_on.get('kind')} ({started_on.get('cores')} cores), "
+                f"this machine is {here_on['kind']} ({here_on['cores']} cores): from here it is not bit for "
+                f"bit the uninterrupted run (docs/reliability.md)")
         here = auto_target_dtype()
         if cfg.robust and cfg.target_dtype != here:
             say(f"note: {out_dir} trains with target dtype {cfg.target_dtype} (recorded); this machine's "
