@@ -24,6 +24,7 @@ import sys
 import jax
 
 PEER_LOST_EXIT = 4
+LOST_ADVICE = "another process died or was stopped; nothing of this sweep was written: start every process again"
 
 
 class PeerLost(RuntimeError):
@@ -67,8 +68,7 @@ def barrier(name: str, timeout_s: float = 900.0):
         jax_distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))
     except Exception as e:  # noqa: BLE001 -- XlaRuntimeError: a peer gone, or the barrier timed out
         raise PeerLost(f"sweep {where()}: the other processes did not reach {name!r} within {timeout_s:.0f}s "
-                       f"({first_line(e)}); another process died or was stopped; nothing of this sweep was "
-                       "written: start every process again") from None
+                       f"({first_line(e)}); {LOST_ADVICE}") from None
 
 
 def first_line(exc: BaseException) -> str:

@@ -94,8 +94,7 @@ def _chunk_and_gather(chunk, ts, batched, i, n_runs):
         if distributed.is_peer_failure(e):
             raise distributed.PeerLost(
                 f"sweep {distributed.where()}: lost contact with the other processes in chunk {i + 1} "
-                f"({distributed.first_line(e)}); another process died or was stopped; nothing of this sweep was written: "
-                "start every process again") from e
+                f"({distributed.first_line(e)}); {distributed.LOST_ADVICE}") from e
         raise
 
 

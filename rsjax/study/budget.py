@@ -27,7 +27,7 @@ import re
 import numpy as np
 
 from rsjax import io
-from rsjax.hardware import machine
+from rsjax.hardware import machine, same_numerics
 from rsjax.study.common import finished_piece, git_commit, run_pieces, train_piece
 from rsjax.study.robustness import algo_rank, grid_piece, grid_settings, save_policy, summarise_robustness
 from rsjax.study.verdict import about_equal, above
@@ -146,7 +146,7 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
                 return
             old = _supersede(out, path, rec, check)
             why = ("on the same machine kind and code: training was not deterministic"
-                   if rec.get("machine") == machine() and rec.get("commit") == check["commit"] else
+                   if same_numerics(rec.get("machine") or {}, machine()) and rec.get("commit") == check["commit"] else
                    f"made on {_kind(rec.get('machine'))} at {rec.get('commit')}, this run on {_kind(machine())} "
                    f"at {check['commit']}")
             log(f"{head} differs from the committed piece (max |diff| {diff:.3g}; {why}): it is moved to {old} "
