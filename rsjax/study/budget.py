@@ -146,9 +146,9 @@ def budget_piece(cfg, seed: int, out: str, work_dir: str, *, milestones, eval_po
                 return
             old = _supersede(out, path, rec, check)
             why = ("on the same machine kind and code: training was not deterministic"
-                   if same_numerics(rec.get("machine") or {}, machine()) and rec.get("commit") == check["commit"] else
-                   f"made on {_kind(rec.get('machine'))} at {rec.get('commit')}, this run on {_kind(machine())} "
-                   f"at {check['commit']}")
+                   if same_numerics(rec.get("machine") or {}, check["machine"]) and rec.get("commit") == check["commit"]
+                   else f"made on {_kind(rec.get('machine'))} at {rec.get('commit')}, this run on "
+                   f"{_kind(check['machine'])} at {check['commit']}")
             log(f"{head} differs from the committed piece (max |diff| {diff:.3g}; {why}): it is moved to {old} "
                 "and this run's policies are evaluated in its place")
             extra["supersedes"] = os.path.relpath(old, out)
