@@ -203,8 +203,8 @@ def attack_curve(curves, path, title=""):
 
 
 def _count(ns) -> str:
-    """Seed counts as a legend says them: 3, or 2-3 where milestones differ."""
-    return f"{ns[0]}" if len(ns) == 1 else f"{ns[0]}-{ns[-1]}"
+    """Seed counts as a legend says them: 1 seed, 3 seeds, or 1-3 seeds where milestones differ."""
+    return f"{ns[0]} seed{'s' * (ns[0] != 1)}" if len(ns) == 1 else f"{ns[0]}-{ns[-1]} seeds"
 
 
 def budget_figure(summary, path, title=""):
@@ -218,7 +218,7 @@ def budget_figure(summary, path, title=""):
             color = f"C{n}"
             steps = np.asarray([m["env_steps"] for m in ms]) / 1e3
             ax.plot(steps, [m[f"{key}_mean"] for m in ms], marker="o", color=color,
-                    label=f"{algo} ({_count(sorted({len(m['seeds']) for m in ms}))} seeds)")
+                    label=f"{algo} ({_count(sorted({len(m['seeds']) for m in ms}))})")
             for s, m in zip(steps, ms):
                 ax.scatter([s] * len(m["seeds"]), m[f"{key}_per_seed"], s=12, color=color, alpha=0.45)
         ax.set_xlabel("env steps (thousands)")
