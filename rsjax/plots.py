@@ -119,8 +119,7 @@ def study_figures(results, summary, mus, sigmas, fixed_mu, out_dir, subtitle="")
                   [summary["algos"][a]["grid_average_std"] for a in algos],
                   os.path.join(out_dir, "grid_average.png"), ylabel="grid-average return",
                   title=f"grid average (mean +- std over seeds, dots: seeds){sub}",
-                  labels=[f"{a}\n({len(summary['algos'][a]['seeds'])} seed"
-                          f"{'s' * (len(summary['algos'][a]['seeds']) != 1)})" for a in algos],
+                  labels=[f"{a}\n({_count([len(summary['algos'][a]['seeds'])])})" for a in algos],
                   points=[summary["algos"][a]["grid_average_per_seed"] for a in algos])
     fig, axes = plt.subplots(1, len(fixed_mu), figsize=(4 * len(fixed_mu) + 1.5, 3.3), squeeze=False)
     for ax, mu in zip(axes[0], fixed_mu):
