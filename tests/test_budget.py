@@ -48,6 +48,8 @@ def test_budget_milestones_equal_short_runs_and_survive_a_lost_run(tmp_path, cap
     assert {v["verdict"] for v in s["verdicts"]} == {"no verdict (fewer than 2 seeds a side)"}
     assert s["verdicts"][0]["seeds_a"] == [0] == s["verdicts"][0]["seeds_b"]
     assert os.path.exists(os.path.join(out, "verdicts.csv"))
+    table = open(os.path.join(out, "budget.md")).read()
+    assert f"| 1k | {s['algos']['sac'][0]['grid_average_mean']:,.1f} (1) |" in table
 
     # the 1k milestone of the 3k run is the robustness piece of a run of 1k steps
     ref = study.robustness(env="point_acc", out=str(tmp_path / "ref"), algos=("rs_sac",), seeds=(0,),
@@ -136,6 +138,34 @@ def test_the_verdict_rule_of_plan_md():
     # no verdict from one seed a side (no spread) or a non-finite value
     assert above([5.0], [0.0, 1.0])["verdict"] == "no verdict (fewer than 2 seeds a side)"
     assert about_equal([1.0, float("nan")], [0.0, 1.0])["verdict"] == "no verdict (a non-finite value)"
+
+
+def test_budget_table_puts_each_milestone_and_verdict_in_its_cell():
+    from rsjax.study.report import budget_table
+
+    def row(steps, seeds, ga):
+        ga = np.asarray(ga, dtype=float)
+        r = {"env_steps": steps, "seeds": list(range(len(ga)))}
+        for k, v in (("grid_average", ga), ("last_sigma", ga / 2), ("sigma_ratio", ga / 1000),
+                     ("final_train_return", ga * 2)):
+            r.update({f"{k}_mean": v.mean(), f"{k}_std": v.std(), f"{k}_per_seed": v.tolist()})
+        return r
+
+    summary = {"env": "toy", "last_sigma": 2.0,
+               "algos": {"sac": [row(1000, 3, [1000, 1100, 1200]), row(2000, 3, [1500, 1500, 1500])],
+                         "rs_sac": [row(1000, 1, [900])]},
+               "verdicts": [{"env_steps": 1000, "claim": "c1", "a": "rs_sac", "b": "sac", "seeds_a": [0],
+                             "seeds_b": [0, 1, 2], "verdict": "no verdict (fewer than 2 seeds a side)",
+                             "gap": float("nan"), "std": float("nan")},
+                            {"env_steps": 2000, "claim": "c1", "a": "rs_sac", "b": "sac", "seeds_a": [0, 1],
+                             "seeds_b": [0, 1, 2], "verdict": "does not hold (clearly)", "gap": -1234.5, "std": 81.6}]}
+    lines = budget_table(summary).splitlines()
+    assert lines[2].startswith("| env steps | grid average (seeds), sac | grid average (seeds), rs_sac | sigma-2 column")
+    assert lines[4] == ("| 1k | 1,100.0 +- 81.6 (3) | 900.0 (1) | 550 +- 41 | 450 | 1.10 +- 0.08 | 0.90 "
+                        "| 2,200 +- 163 | 1,800 |")
+    assert lines[5] == "| 2k | 1,500.0 +- 0.0 (3) | - | 750 +- 0 | - | 1.50 +- 0.00 | - | 3,000 +- 0 | - |"
+    assert lines[-1] == ("| c1 | no verdict (fewer than 2 seeds a side) | does not hold (clearly): gap -1,234, "
+                         "std 82; rs_sac 2, sac 3 seeds |")
 
 
 def test_budget_status_reads_pieces_checkpoints_locks_and_rates(tmp_path, capsys):

@@ -16,7 +16,7 @@ milestone whose piece already exists is compared with the run's policy there, bi
 other rounding, another trajectory from the first update on): the piece is moved to
 ``OUT/superseded/m{M/1000}k/ALGO/`` with the check, and this run's policies are evaluated in its
 place, so each seed's milestones are always one run's. After every
-piece ``OUT/budget.json``/``budget.csv``/``budget.png`` are rewritten: per algorithm, the grid
+piece ``OUT/budget.json``/``budget.csv``/``budget.md``/``budget.png`` are rewritten: per algorithm, the grid
 average and the mean of the largest-sigma column against env steps (mean over seeds, each seed a dot).
 """
 from __future__ import annotations
@@ -28,6 +28,7 @@ import numpy as np
 
 from rsjax import io
 from rsjax.hardware import machine, same_numerics
+from rsjax.study.report import budget_table
 from rsjax.study.common import finished_piece, git_commit, run_pieces, train_piece
 from rsjax.study.robustness import algo_rank, grid_piece, grid_settings, save_policy, summarise_robustness
 from rsjax.study.verdict import about_equal, above
@@ -238,7 +239,7 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
     each seed's grid, as the 100k study's; mean and std over seeds, and per seed), and the nominal training
     return of the last 10 chunks; at every milestone where both algorithms of a claim in ``CLAIMS``
     have pieces, its verdict (``rsjax.study.verdict``); ``budget.json``, ``budget.csv``,
-    ``verdicts.csv``, ``budget.png``."""
+    ``verdicts.csv``, ``budget.md`` (both as Markdown tables, ``rsjax.study.report``), ``budget.png``."""
     from rsjax import plots
     from rsjax.study.robustness import FINAL_CHUNKS
 
@@ -285,6 +286,7 @@ def summarise_budget(out: str, env: str, log=print) -> dict:
     io.write_csv(os.path.join(out, "budget.csv"), rows,
                  header=["algo", "env_steps", "seeds", "grid_average_mean", f"sigma{sigma:g}_column_mean",
                          "sigma_ratio_mean", "final_train_return_mean"])
+    io.write_text(os.path.join(out, "budget.md"), budget_table(summary))
     plots.budget_figure(summary, os.path.join(out, "budget.png"), title=f"{env}: robustness against budget")
     for algo, ms in summary["algos"].items():
         log(f"[budget] {algo}: " + ", ".join(f"{m['env_steps'] // 1000}k {m['grid_average_mean']:.1f} "

@@ -1,6 +1,7 @@
-"""A robustness study's summary as one Markdown table (``summary.md``, next to summary.json).
+"""Study summaries as Markdown tables: a robustness study's (``summary.md``, next to summary.json)
+and a budget study's (``budget.md``, next to budget.json).
 
-One row per algorithm, best grid average first; the columns docs/results.md
+Robustness: one row per algorithm, best grid average first; the columns docs/results.md
 quotes: grid average (mean +- std over seeds and per seed), the sigma-column
 means of the mean grid, the sigma ratio (last column / first, of the mean grid;
 per seed: mean +- std), the last minus the first sigma column (mean grid, and
@@ -9,6 +10,8 @@ nominal training return (mean, per seed), in how many cells the mean grid is
 above / below RS-SAC's, and each piece's training and evaluation seconds.
 """
 from __future__ import annotations
+
+import numpy as np
 
 REFERENCE = "rs_sac"      # the algorithm the cell counts compare with
 
@@ -44,4 +47,49 @@ def summary_table(summary) -> str:
                 row.append(f"{a['cells_above'][REFERENCE]} / {ref['cells_above'][name]}")
         row += [_seq(a["train_wall_s"], 0), _seq(a["eval_wall_s"], 0)]
         lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _pm(row, key, digits):
+    """mean +- std over seeds; the mean alone for one seed (no spread)."""
+    mean = f"{row[key + '_mean']:,.{digits}f}"
+    return mean if len(row["seeds"]) < 2 else f"{mean} +- {row[key + '_std']:,.{digits}f}"
+
+
+def _num(x):
+    return f"{x:+,.0f}" if abs(x) >= 10 else f"{x:+.2f}"
+
+
+def budget_table(summary) -> str:
+    """The Markdown tables of a ``summarise_budget`` summary (str, ends with a newline)."""
+    algos = list(summary["algos"])
+    at = {a: {m["env_steps"]: m for m in ms} for a, ms in summary["algos"].items()}
+    steps = sorted({s for a in algos for s in at[a]})
+    cols = (("grid average (seeds)", "grid_average", 1), (f"sigma-{summary['last_sigma']:g} column", "last_sigma", 0),
+            ("sigma ratio", "sigma_ratio", 2), ("nominal training return", "final_train_return", 0))
+    head = ["env steps"] + [f"{name}, {a}" for name, _, _ in cols for a in algos]
+    lines = [f"{summary['env']}: robustness against budget (mean +- std over seeds)\n",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in steps:
+        cells = [f"{s // 1000:,}k"]
+        for _, key, digits in cols:
+            for a in algos:
+                m = at[a].get(s)
+                cells.append("-" if m is None else _pm(m, key, digits)
+                             + (f" ({len(m['seeds'])})" if key == "grid_average" else ""))
+        lines.append("| " + " | ".join(cells) + " |")
+    vs = summary.get("verdicts", [])
+    vsteps = sorted({v["env_steps"] for v in vs})
+    if vsteps:
+        by = {(v["claim"], v["env_steps"]): v for v in vs}
+        lines += ["", "| claim | " + " | ".join(f"{s // 1000:,}k" for s in vsteps) + " |",
+                  "|" + "---|" * (len(vsteps) + 1)]
+        for claim in dict.fromkeys(v["claim"] for v in vs):
+            cells = []
+            for s in vsteps:
+                v = by.get((claim, s))
+                cells.append("-" if v is None else v["verdict"] if not np.isfinite(v["gap"])
+                             else f"{v['verdict']}: gap {_num(v['gap'])}, std {_num(v['std'])[1:]}; "
+                                  f"{v['a']} {len(v['seeds_a'])}, {v['b']} {len(v['seeds_b'])} seeds")
+            lines.append(f"| {claim} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
