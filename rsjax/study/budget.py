@@ -28,8 +28,8 @@ import numpy as np
 
 from rsjax import io
 from rsjax.hardware import machine, same_numerics
-from rsjax.study.report import budget_table
 from rsjax.study.common import finished_piece, git_commit, run_pieces, train_piece
+from rsjax.study.report import budget_table
 from rsjax.study.robustness import algo_rank, grid_piece, grid_settings, save_policy, summarise_robustness
 from rsjax.study.verdict import about_equal, above
 

@@ -60,6 +60,16 @@ def _num(x):
     return f"{x:+,.0f}" if abs(x) >= 10 else f"{x:+.2f}"
 
 
+def _verdict_cell(v):
+    """One claim at one milestone: its verdict, with gap, std and seeds where the gap is finite."""
+    if v is None:
+        return "-"
+    if not np.isfinite(v["gap"]):
+        return v["verdict"]
+    return (f"{v['verdict']}: gap {_num(v['gap'])}, std {_num(v['std'])[1:]}; "
+            f"{v['a']} {len(v['seeds_a'])}, {v['b']} {len(v['seeds_b'])} seeds")
+
+
 def budget_table(summary) -> str:
     """The Markdown tables of a ``summarise_budget`` summary (str, ends with a newline)."""
     algos = list(summary["algos"])
@@ -85,11 +95,6 @@ def budget_table(summary) -> str:
         lines += ["", "| claim | " + " | ".join(f"{s // 1000:,}k" for s in vsteps) + " |",
                   "|" + "---|" * (len(vsteps) + 1)]
         for claim in dict.fromkeys(v["claim"] for v in vs):
-            cells = []
-            for s in vsteps:
-                v = by.get((claim, s))
-                cells.append("-" if v is None else v["verdict"] if not np.isfinite(v["gap"])
-                             else f"{v['verdict']}: gap {_num(v['gap'])}, std {_num(v['std'])[1:]}; "
-                                  f"{v['a']} {len(v['seeds_a'])}, {v['b']} {len(v['seeds_b'])} seeds")
+            cells = [_verdict_cell(by.get((claim, s))) for s in vsteps]
             lines.append(f"| {claim} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
