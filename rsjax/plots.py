@@ -208,7 +208,9 @@ def _count(ns) -> str:
 
 def budget_figure(summary, path, title=""):
     """Robustness against budget (``rsjax.study.budget``): the grid average and the largest-sigma
-    column mean against env steps, a line per algorithm (mean over seeds), each seed a dot."""
+    column mean against env steps, a line per algorithm (mean over seeds), each seed a dot joined by
+    a faint line. The mean is solid over the milestones every seed has reached and dashed with hollow
+    markers over those only some have, so a mean over fewer seeds never reads as the full one."""
     panels = (("grid_average", "grid-average return"),
               ("last_sigma", f"mean return at sigma = {summary.get('last_sigma', '?'):g}"))
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -216,15 +218,28 @@ def budget_figure(summary, path, title=""):
         for n, (algo, ms) in enumerate(summary["algos"].items()):
             color = f"C{n}"
             steps = np.asarray([m["env_steps"] for m in ms]) / 1e3
-            ax.plot(steps, [m[f"{key}_mean"] for m in ms], marker="o", color=color,
-                    label=f"{algo} ({_count(sorted({len(m['seeds']) for m in ms}))})")
+            means = np.asarray([m[f"{key}_mean"] for m in ms])
+            counts = [len(m["seeds"]) for m in ms]
+            full = np.asarray(counts) == max(counts)
+            label = f"{algo} ({_count(sorted(set(counts)))})"
+            ax.plot(steps[full], means[full], marker="o", color=color, label=label)
+            if not full.all():                                # under the solid part: it shows past it
+                ax.plot(steps, means, ls="--", color=color)
+                ax.scatter(steps[~full], means[~full], s=40, facecolors="white", edgecolors=color, zorder=3)
+            by_seed = {}
             for s, m in zip(steps, ms):
-                ax.scatter([s] * len(m["seeds"]), m[f"{key}_per_seed"], s=12, color=color, alpha=0.45)
+                for seed, v in zip(m["seeds"], m[f"{key}_per_seed"]):
+                    by_seed.setdefault(seed, []).append((s, v))
+            for pts in by_seed.values():
+                xs, ys = zip(*pts)
+                ax.plot(xs, ys, color=color, alpha=0.2, lw=0.8)
+                ax.scatter(xs, ys, s=12, color=color, alpha=0.45)
         ax.set_xlabel("env steps (thousands)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize="small")
-    fig.suptitle(f"{title}\nlines: mean over seeds; dots: seeds" if title else "lines: mean over seeds; dots: seeds")
+    note = "lines: mean over seeds (dashed, hollow: fewer seeds); dots and faint lines: seeds"
+    fig.suptitle(f"{title}\n{note}" if title else note)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -217,3 +217,20 @@ def test_budget_status_reads_pieces_checkpoints_locks_and_rates(tmp_path, capsys
     text = capsys.readouterr().out
     assert "1k= 2k!" in text and f"running {os.getpid()}" in text and "stopped" in text and "not started" in text
     assert "left: rs_sac 3.5k env steps, sac 3k env steps" in text
+
+
+def test_budget_figure_draws_milestones_with_fewer_seeds(tmp_path):
+    """A milestone only some seeds have reached is drawn (dashed, hollow) rather than dropped or fatal."""
+    from rsjax import plots
+
+    def row(steps, ga):
+        r = {"env_steps": steps, "seeds": list(range(len(ga)))}
+        for k in ("grid_average", "last_sigma"):
+            r.update({f"{k}_mean": float(np.mean(ga)), f"{k}_per_seed": list(map(float, ga))})
+        return r
+
+    summary = {"last_sigma": 2.0, "algos": {"sac": [row(1000, [1, 2, 3]), row(2000, [4, 5, 6]), row(3000, [7])],
+                                            "rs_sac": [row(1000, [1])]}}
+    path = tmp_path / "budget.png"
+    plots.budget_figure(summary, str(path), title="toy")
+    assert path.stat().st_size > 10_000
