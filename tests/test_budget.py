@@ -140,20 +140,23 @@ def test_the_verdict_rule_of_plan_md():
     assert about_equal([1.0, float("nan")], [0.0, 1.0])["verdict"] == "no verdict (a non-finite value)"
 
 
+def _row(steps, ga):
+    """A summary row of ``budget``'s shape, seeds 0.. with grid averages ``ga`` and the other columns
+    derived from them."""
+    ga = np.asarray(ga, dtype=float)
+    r = {"env_steps": steps, "seeds": list(range(len(ga)))}
+    for k, v in (("grid_average", ga), ("last_sigma", ga / 2), ("sigma_ratio", ga / 1000),
+                 ("final_train_return", ga * 2)):
+        r.update({f"{k}_mean": v.mean(), f"{k}_std": v.std(), f"{k}_per_seed": v.tolist()})
+    return r
+
+
 def test_budget_table_puts_each_milestone_and_verdict_in_its_cell():
     from rsjax.study.report import budget_table
 
-    def row(steps, seeds, ga):
-        ga = np.asarray(ga, dtype=float)
-        r = {"env_steps": steps, "seeds": list(range(len(ga)))}
-        for k, v in (("grid_average", ga), ("last_sigma", ga / 2), ("sigma_ratio", ga / 1000),
-                     ("final_train_return", ga * 2)):
-            r.update({f"{k}_mean": v.mean(), f"{k}_std": v.std(), f"{k}_per_seed": v.tolist()})
-        return r
-
     summary = {"env": "toy", "last_sigma": 2.0,
-               "algos": {"sac": [row(1000, 3, [1000, 1100, 1200]), row(2000, 3, [1500, 1500, 1500])],
-                         "rs_sac": [row(1000, 1, [900])]},
+               "algos": {"sac": [_row(1000, [1000, 1100, 1200]), _row(2000, [1500, 1500, 1500])],
+                         "rs_sac": [_row(1000, [900])]},
                "verdicts": [{"env_steps": 1000, "claim": "c1", "a": "rs_sac", "b": "sac", "seeds_a": [0],
                              "seeds_b": [0, 1, 2], "verdict": "no verdict (fewer than 2 seeds a side)",
                              "gap": float("nan"), "std": float("nan")},
@@ -223,14 +226,8 @@ def test_budget_figure_draws_milestones_with_fewer_seeds(tmp_path):
     """A milestone only some seeds have reached is drawn (dashed, hollow) rather than dropped or fatal."""
     from rsjax import plots
 
-    def row(steps, ga):
-        r = {"env_steps": steps, "seeds": list(range(len(ga)))}
-        for k in ("grid_average", "last_sigma"):
-            r.update({f"{k}_mean": float(np.mean(ga)), f"{k}_per_seed": list(map(float, ga))})
-        return r
-
-    summary = {"last_sigma": 2.0, "algos": {"sac": [row(1000, [1, 2, 3]), row(2000, [4, 5, 6]), row(3000, [7])],
-                                            "rs_sac": [row(1000, [1])]}}
+    summary = {"last_sigma": 2.0, "algos": {"sac": [_row(1000, [1, 2, 3]), _row(2000, [4, 5, 6]), _row(3000, [7])],
+                                            "rs_sac": [_row(1000, [1])]}}
     path = tmp_path / "budget.png"
     plots.budget_figure(summary, str(path), title="toy")
     assert path.stat().st_size > 10_000
