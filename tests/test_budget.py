@@ -44,7 +44,8 @@ def test_budget_milestones_equal_short_runs_and_survive_a_lost_run(tmp_path, cap
     assert json.load(open(os.path.join(out, "m1k", "summary.json")))["budget"].startswith("1k steps")
     # every claim at every milestone, on the seeds there: one seed a side gives no verdict
     from rsjax.study.budget import CLAIMS
-    assert [(v["env_steps"], v["claim"]) for v in s["verdicts"]] == [(m, c[0]) for c in CLAIMS for m in (1000, 2000, 3000)]
+    assert [(v["env_steps"], v["claim"]) for v in s["verdicts"]] == [
+        (m, c[0]) for c in CLAIMS if "dr_sac" not in c[3:] for m in (1000, 2000, 3000)]
     assert {v["verdict"] for v in s["verdicts"]} == {"no verdict (fewer than 2 seeds a side)"}
     assert s["verdicts"][0]["seeds_a"] == [0] == s["verdicts"][0]["seeds_b"]
     assert os.path.exists(os.path.join(out, "verdicts.csv"))
@@ -149,6 +150,26 @@ def _row(steps, ga):
                  ("final_train_return", ga * 2)):
         r.update({f"{k}_mean": v.mean(), f"{k}_std": v.std(), f"{k}_per_seed": v.tolist()})
     return r
+
+
+def test_budget_verdicts_judge_each_claim_on_its_own_pair_where_both_have_reached():
+    from rsjax.study.budget import verdicts
+
+    summary = {"algos": {"sac": [_row(1000, [1000, 1100, 1200]), _row(2000, [1500, 1510, 1520])],
+                         "rs_sac": [_row(1000, [1400, 1450, 1500])],
+                         "dr_sac": [_row(1000, [1150, 1160, 1170]), _row(2000, [1000, 1100])]}}
+    by = {(v["claim"].split(":")[0], v["env_steps"]): v for v in verdicts(summary)}
+    dr_sac = by[("DR-SAC more robust than SAC", 1000)]
+    assert (dr_sac["a"], dr_sac["b"], dr_sac["verdict"]) == ("dr_sac", "sac", "unresolved")  # gap 60, std 82
+    assert dr_sac["gap"] == pytest.approx(60.0)
+    assert by[("DR-SAC more robust than SAC", 2000)]["verdict"] == "does not hold (clearly)"  # -460 against 50
+    below = by[("DR-SAC below RS-SAC", 1000)]
+    assert (below["a"], below["b"], below["verdict"]) == ("rs_sac", "dr_sac", "holds")      # 290 against 41
+    assert below["seeds_a"] == [0, 1, 2] and ("DR-SAC below RS-SAC", 2000) not in by       # RS-SAC not at 2k
+    assert {k for k in by if k[1] == 2000} == {("DR-SAC more robust than SAC", 2000)}
+    # without DR-SAC, its claims are left out, not judged as missing
+    assert not any("DR-SAC" in v["claim"] for v in verdicts({"algos": {k: summary["algos"][k]
+                                                                       for k in ("sac", "rs_sac")}}))
 
 
 def test_budget_table_puts_each_milestone_and_verdict_in_its_cell():

@@ -34,14 +34,20 @@ from rsjax.study.robustness import algo_rank, grid_piece, grid_settings, save_po
 from rsjax.study.verdict import about_equal, above
 
 MILESTONES = (100_000, 250_000, 500_000, 750_000, 1_000_000)
-# the paper's claims about RS-SAC (A) against SAC (B), judged at every milestone both have reached:
-# (claim, the summary's per-seed key, rule)
-PAIR = ("rs_sac", "sac")
-CLAIMS = (("SAC less robust than RS-SAC: grid average (also Figs 3/4, against SAC only)", "grid_average", above),
+# the paper's claims, judged at every milestone both of a claim's algorithms have reached:
+# (claim, the summary's per-seed key, rule, A, B); the DR-SAC claim in its two halves, as in plan.md
+CLAIMS = (("SAC less robust than RS-SAC: grid average (also Figs 3/4, against SAC only)", "grid_average", above,
+           "rs_sac", "sac"),
           ("return falls more slowly with sigma for RS-SAC than SAC: per-seed sigma ratio (Figs 8/9)",
-           "sigma_ratio", above),
-          ("similar nominal training returns, RS-SAC and SAC (Fig 7)", "final_train_return", about_equal),
-          ("RS-SAC above SAC at the largest sigma: its column mean (a further reading)", "last_sigma", above))
+           "sigma_ratio", above, "rs_sac", "sac"),
+          ("similar nominal training returns, RS-SAC and SAC (Fig 7)", "final_train_return", about_equal,
+           "rs_sac", "sac"),
+          ("RS-SAC above SAC at the largest sigma: its column mean (a further reading)", "last_sigma", above,
+           "rs_sac", "sac"),
+          ("DR-SAC more robust than SAC: grid average (first half of the DR-SAC claim)", "grid_average", above,
+           "dr_sac", "sac"),
+          ("DR-SAC below RS-SAC: grid average (second half of the DR-SAC claim)", "grid_average", above,
+           "rs_sac", "dr_sac"))
 
 
 def milestone_dir(out: str, steps: int) -> str:
@@ -305,11 +311,11 @@ def _ratio(scores) -> float:
 
 
 def verdicts(summary) -> list:
-    """Every claim of ``CLAIMS`` at every milestone that both algorithms of ``PAIR`` have reached, on
-    the seeds each has there (recorded)."""
-    a, b = PAIR
-    at = {algo: {m["env_steps"]: m for m in summary["algos"].get(algo, ())} for algo in PAIR}
+    """Every claim of ``CLAIMS`` at every milestone that both its algorithms have reached, on the
+    seeds each has there (recorded); a claim whose algorithms are not both in ``summary`` has none."""
+    at = {algo: {m["env_steps"]: m for m in ms} for algo, ms in summary["algos"].items()}
     return [{"env_steps": steps, "claim": claim, "a": a, "b": b, "seeds_a": at[a][steps]["seeds"],
              "seeds_b": at[b][steps]["seeds"],
              **rule(at[a][steps][f"{key}_per_seed"], at[b][steps][f"{key}_per_seed"])}
-            for claim, key, rule in CLAIMS for steps in sorted(set(at[a]) & set(at[b]))]
+            for claim, key, rule, a, b in CLAIMS if a in at and b in at
+            for steps in sorted(set(at[a]) & set(at[b]))]
